@@ -1,0 +1,93 @@
+//! Bases on a planar triangulation, behind one interface.
+//!
+//! * [`simplex`]: bivariate simplex splines of degree 0–2 (paper Eq. 1–3) with exact derivatives.
+//! * [`knots`]: knot clouds per vertex and their admissibility checks (dms.md §2.2, §2.4).
+//! * [`dms`]: quadratic DMS-splines merged to one function per node (V + E functions, C¹).
+//! * [`rk`]: the reproducing-kernel correction of DMS (RKDMS, paper Eq. 7–12).
+//! * [`bezier`]: quadratic Bézier (Bernstein) triangles, C⁰, the baseline.
+//!
+//! All evaluate "the nonzero node functions at a point of a triangle" into a caller buffer
+//! ([`BasisPoint`]): values, gradients and Hessians with respect to the parametric coordinates (ξ, η).
+
+pub mod bezier;
+pub mod dms;
+pub mod knots;
+pub mod rk;
+pub mod simplex;
+
+use crate::error::Result;
+use crate::geom::Vec2;
+use crate::mesh::Mesh;
+
+/// Nonzero node functions at one point. Hessians are stored as (ξξ, ξη, ηη).
+#[derive(Clone, Debug, Default)]
+pub struct BasisPoint {
+    pub nodes: Vec<u32>,
+    pub value: Vec<f64>,
+    pub grad: Vec<[f64; 2]>,
+    pub hess: Vec<[f64; 3]>,
+}
+
+impl BasisPoint {
+    pub fn clear(&mut self) {
+        self.nodes.clear();
+        self.value.clear();
+        self.grad.clear();
+        self.hess.clear();
+    }
+    pub fn len(&self) -> usize {
+        self.nodes.len()
+    }
+    pub fn is_empty(&self) -> bool {
+        self.nodes.is_empty()
+    }
+    pub fn push(&mut self, node: u32, value: f64, grad: [f64; 2], hess: [f64; 3]) {
+        self.nodes.push(node);
+        self.value.push(value);
+        self.grad.push(grad);
+        self.hess.push(hess);
+    }
+    /// Interpolates coefficients `c` (one per node): value, gradient, Hessian.
+    pub fn interpolate(&self, c: &[f64]) -> (f64, [f64; 2], [f64; 3]) {
+        let mut v = 0.0;
+        let mut g = [0.0; 2];
+        let mut h = [0.0; 3];
+        for i in 0..self.nodes.len() {
+            let ci = c[self.nodes[i] as usize];
+            v += ci * self.value[i];
+            g[0] += ci * self.grad[i][0];
+            g[1] += ci * self.grad[i][1];
+            h[0] += ci * self.hess[i][0];
+            h[1] += ci * self.hess[i][1];
+            h[2] += ci * self.hess[i][2];
+        }
+        (v, g, h)
+    }
+}
+
+/// A smooth scalar function with its gradient and Hessian, for quasi-interpolation.
+pub type Jet = (f64, [f64; 2], [f64; 3]);
+
+/// The common interface of every basis.
+pub trait Basis: Sync + Send {
+    /// Short name used in tables and scene files ("dms", "rkdms", "bezier").
+    fn name(&self) -> &'static str;
+    fn mesh(&self) -> &Mesh;
+    /// Number of basis functions (= nodes, V + E).
+    fn num_functions(&self) -> usize {
+        self.mesh().num_nodes()
+    }
+    /// Evaluates the nonzero functions at `p`, which lies in the closed triangle `t`
+    /// (the triangle decides one-sided second derivatives on cell boundaries and, for C⁰ bases,
+    /// which element's functions are used). Clears `out` first.
+    fn eval(&self, t: usize, p: &Vec2, out: &mut BasisPoint) -> Result<()>;
+    /// Coefficients of the quasi-interpolant of `f`, exact for every quadratic polynomial.
+    /// `f` returns value, gradient and Hessian at a point.
+    fn quasi_interpolate(&self, f: &dyn Fn(&Vec2) -> Jet) -> Vec<f64>;
+    /// Segments (in parametric coordinates) across which the functions nonzero on triangle `t`
+    /// may change polynomial piece inside `t`. Empty for bases that are polynomial on each triangle.
+    fn break_segments(&self, t: usize) -> Vec<[Vec2; 2]> {
+        let _ = t;
+        Vec::new()
+    }
+}

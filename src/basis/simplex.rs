@@ -1,0 +1,305 @@
+//! Bivariate simplex splines of degree 0–2 (paper Eq. 1–3, dms.md §1) with exact first and
+//! second derivatives.
+//!
+//! Conventions (dms.md §1): `d` is twice the signed area; a degree-0 spline is
+//! `χ_[V)(x) / |d(V)|`, so `∫ M = 1/((n+1)(n+2))`; the recurrence coefficient is 1 and the derivative
+//! factor is the degree of the spline being differentiated. `W` is the triple of largest `|d|`
+//! (deterministic per knot subset; the value does not depend on it). Collinear triples (as `W` or as
+//! a degree-0 leaf) are line distributions and evaluate to 0.
+//!
+//! Half-open rule (dms.md §1.3): `p ∈ [T)` iff `p + ε r` lies in the open triangle for all small
+//! `ε > 0`, with `r = (1, 0⁺)`. Orientation tests are computed with a canonical edge direction so
+//! that two triangles sharing an edge always see the same sign: the half-open triangles of a
+//! triangulation tile the plane exactly, and partition-of-unity sums are exactly 1 on edges and
+//! vertices.
+
+use crate::geom::{Vec2, barycentric, d};
+use nalgebra::Matrix2;
+
+/// Value, gradient and Hessian of a scalar function at a point.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Jet2 {
+    pub value: f64,
+    pub grad: Vec2,
+    pub hess: Matrix2<f64>,
+}
+
+impl Jet2 {
+    pub const ZERO: Jet2 = Jet2 {
+        value: 0.0,
+        grad: Vec2::new(0.0, 0.0),
+        hess: Matrix2::new(0.0, 0.0, 0.0, 0.0),
+    };
+    /// Hessian as (ξξ, ξη, ηη).
+    pub fn hess3(&self) -> [f64; 3] {
+        [self.hess[(0, 0)], 0.5 * (self.hess[(0, 1)] + self.hess[(1, 0)]), self.hess[(1, 1)]]
+    }
+}
+
+/// `d(p, a, b)` computed with a canonical order of (a, b), so that the sign for the edge {a, b}
+/// is the same in every triangle that contains it (exact antisymmetry in floating point).
+#[inline]
+fn orient_canonical(p: &Vec2, a: &Vec2, b: &Vec2) -> f64 {
+    if (a.x, a.y) <= (b.x, b.y) { d(p, a, b) } else { -d(p, b, a) }
+}
+
+/// Half-open membership `p ∈ [T)` for a non-degenerate triangle (either orientation).
+pub fn in_half_open(p: &Vec2, t: &[Vec2; 3]) -> bool {
+    let s = d(&t[0], &t[1], &t[2]);
+    if s == 0.0 {
+        return false;
+    }
+    let sign = s.signum();
+    for i in 0..3 {
+        let (a, b) = (&t[(i + 1) % 3], &t[(i + 2) % 3]);
+        // λ_i ∝ d(p, a, b) / d(T); its gradient direction is the inward normal of edge (a, b).
+        let num = sign * orient_canonical(p, a, b);
+        if num > 0.0 {
+            continue;
+        }
+        if num < 0.0 {
+            return false;
+        }
+        // On the edge line: decide by the direction r = (1, 0+), i.e. by ∇λ_i lexicographically.
+        let gx = sign * (a.y - b.y);
+        let gy = sign * (b.x - a.x);
+        if gx > 0.0 || (gx == 0.0 && gy > 0.0) {
+            continue;
+        }
+        return false;
+    }
+    true
+}
+
+/// Index of the triple (as a bit mask over `knots`) with the largest `|d|`, or `None` if every
+/// triple of the subset is collinear.
+fn best_triple(knots: &[Vec2], mask: u32) -> Option<[usize; 3]> {
+    let idx: Vec<usize> = (0..knots.len()).filter(|i| mask & (1 << i) != 0).collect();
+    let mut best = None;
+    let mut best_d = 0.0;
+    for a in 0..idx.len() {
+        for b in a + 1..idx.len() {
+            for c in b + 1..idx.len() {
+                let v = d(&knots[idx[a]], &knots[idx[b]], &knots[idx[c]]).abs();
+                if v > best_d {
+                    best_d = v;
+                    best = Some([idx[a], idx[b], idx[c]]);
+                }
+            }
+        }
+    }
+    best
+}
+
+fn rec(knots: &[Vec2], mask: u32, x: &Vec2) -> Jet2 {
+    let k = mask.count_ones() as usize;
+    if k == 3 {
+        let idx: Vec<usize> = (0..knots.len()).filter(|i| mask & (1 << i) != 0).collect();
+        let t = [knots[idx[0]], knots[idx[1]], knots[idx[2]]];
+        let dv = d(&t[0], &t[1], &t[2]);
+        if dv == 0.0 || !in_half_open(x, &t) {
+            return Jet2::ZERO;
+        }
+        return Jet2 { value: 1.0 / dv.abs(), ..Jet2::ZERO };
+    }
+    let Some(w) = best_triple(knots, mask) else {
+        return Jet2::ZERO;
+    };
+    let n = (k - 3) as f64;
+    let wp = [knots[w[0]], knots[w[1]], knots[w[2]]];
+    let (lam, glam) = barycentric(x, &wp);
+    let mut out = Jet2::ZERO;
+    for i in 0..3 {
+        let child = rec(knots, mask & !(1 << w[i]), x);
+        if child.value == 0.0 && child.grad == Vec2::zeros() {
+            continue;
+        }
+        out.value += lam[i] * child.value;
+        out.grad += n * glam[i] * child.value;
+        out.hess += n * glam[i] * child.grad.transpose();
+    }
+    out.hess = 0.5 * (out.hess + out.hess.transpose());
+    out
+}
+
+/// The simplex spline `M(x | V)` of degree `|V| − 3` (|V| = 3, 4 or 5), its gradient and Hessian.
+/// Second derivatives are piecewise constant for degree 2 and one-sided under the half-open rule.
+pub fn simplex_spline(knots: &[Vec2], x: &Vec2) -> Jet2 {
+    assert!((3..=5).contains(&knots.len()), "simplex splines of degree 0-2 take 3-5 knots");
+    rec(knots, (1u32 << knots.len()) - 1, x)
+}
+
+/// Fast-reject test: is `x` inside the closed bounding box of the knots?
+#[inline]
+pub fn in_bbox(knots: &[Vec2], x: &Vec2) -> bool {
+    let (mut lo, mut hi) = (knots[0], knots[0]);
+    for k in &knots[1..] {
+        lo = lo.inf(k);
+        hi = hi.sup(k);
+    }
+    x.x >= lo.x && x.x <= hi.x && x.y >= lo.y && x.y <= hi.y
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn v(x: f64, y: f64) -> Vec2 {
+        Vec2::new(x, y)
+    }
+
+    fn close(a: f64, b: f64, tol: f64) -> bool {
+        (a - b).abs() <= tol * (1.0 + b.abs())
+    }
+
+    /// Paper Fig. 2 (knots of 2c corrected, dms.md §1.5); values from the notes' independent check.
+    #[test]
+    fn fig2_values() {
+        let a = [v(0.2, 0.2), v(0.7, 0.2), v(0.5, 0.6)];
+        let j = simplex_spline(&a, &v(0.5, 0.4));
+        assert!(close(j.value, 5.0, 1e-12));
+        let b = [v(0.2, 0.2), v(0.6, 0.7), v(0.3, 0.6), v(0.7, 0.1)];
+        let j = simplex_spline(&b, &v(0.5, 0.4));
+        assert!(close(j.value, 1.633393829401, 1e-10));
+        assert!(close(j.grad.x, -10.889292196, 1e-8) && close(j.grad.y, -1.814882033, 1e-8));
+        let j = simplex_spline(&b, &v(0.45, 0.35));
+        assert!(close(j.value, 1.642036124795, 1e-10));
+        assert!(close(j.grad.x, 1.642036125, 1e-8) && close(j.grad.y, 8.210180624, 1e-8));
+        let c = [v(0.2, 0.2), v(0.6, 0.1), v(0.9, 0.3), v(0.7, 0.7), v(0.4, 0.6)];
+        let cases = [
+            (v(0.5, 0.4), 1.016988171787, [5.2885607684, -0.8589346670], [-84.28991030, -1.92109232, -63.33253949]),
+            (v(0.45, 0.35), 0.713675213675, [5.2991452991, 0.6837606838], [1.70940171, 32.47863248, -49.57264957]),
+            (v(0.6, 0.3), 0.912836389617, [-2.9483210288, 5.2822100500], [-84.28991030, -1.92109232, -63.33253949]),
+        ];
+        for (p, m, g, h) in cases {
+            let j = simplex_spline(&c, &p);
+            assert!(close(j.value, m, 1e-10), "{} vs {m}", j.value);
+            assert!(close(j.grad.x, g[0], 1e-8) && close(j.grad.y, g[1], 1e-8), "{:?}", j.grad);
+            let h3 = j.hess3();
+            for k in 0..3 {
+                assert!(close(h3[k], h[k], 1e-7), "{h3:?} vs {h:?}");
+            }
+        }
+    }
+
+    /// Midpoint-rule integral on a fine grid: ∫M = 1/((n+1)(n+2)).
+    #[test]
+    fn integrals() {
+        let c = [v(0.2, 0.2), v(0.6, 0.1), v(0.9, 0.3), v(0.7, 0.7), v(0.4, 0.6)];
+        for (n, knots) in [(0usize, &c[..3]), (1, &c[..4]), (2, &c[..])] {
+            let m = 600;
+            let hh = 1.0 / m as f64;
+            let mut s = 0.0;
+            for i in 0..m {
+                for j in 0..m {
+                    let p = v((i as f64 + 0.5) * hh, (j as f64 + 0.5) * hh);
+                    s += simplex_spline(knots, &p).value * hh * hh;
+                }
+            }
+            let exact = 1.0 / ((n + 1) * (n + 2)) as f64;
+            assert!((s - exact).abs() < 2e-3 * exact.max(0.1), "n={n}: {s} vs {exact}");
+        }
+    }
+
+    /// Finite differences of value and gradient against the exact gradient and Hessian.
+    #[test]
+    fn derivatives_match_finite_differences() {
+        let c = [v(0.2, 0.2), v(0.6, 0.1), v(0.9, 0.3), v(0.7, 0.7), v(0.4, 0.6)];
+        let h = 1e-6;
+        let mut rng = 12345u64;
+        let mut next = || {
+            rng = rng.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (rng >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut checked = 0;
+        while checked < 200 {
+            let p = v(0.2 + 0.7 * next(), 0.1 + 0.6 * next());
+            let j = simplex_spline(&c, &p);
+            if j.value == 0.0 {
+                continue;
+            }
+            // Skip points within 10h of a knot line (pieces change there).
+            let mut near = false;
+            for a in 0..5 {
+                for b in a + 1..5 {
+                    let e = c[b] - c[a];
+                    let dist = d(&c[a], &c[b], &p).abs() / e.norm();
+                    near |= dist < 1e-4;
+                }
+            }
+            if near {
+                continue;
+            }
+            for k in 0..2 {
+                let mut dp = Vec2::zeros();
+                dp[k] = h;
+                let jp = simplex_spline(&c, &(p + dp));
+                let jm = simplex_spline(&c, &(p - dp));
+                let g_fd = (jp.value - jm.value) / (2.0 * h);
+                assert!((g_fd - j.grad[k]).abs() < 1e-6 * (1.0 + j.grad[k].abs()));
+                for l in 0..2 {
+                    let h_fd = (jp.grad[l] - jm.grad[l]) / (2.0 * h);
+                    assert!((h_fd - j.hess[(l, k)]).abs() < 1e-5 * (1.0 + j.hess[(l, k)].abs()));
+                }
+            }
+            checked += 1;
+        }
+    }
+
+    /// The value does not depend on the knot order (and so not on the choice of W).
+    #[test]
+    fn independent_of_knot_order() {
+        let c = [v(0.2, 0.2), v(0.6, 0.1), v(0.9, 0.3), v(0.7, 0.7), v(0.4, 0.6)];
+        let p = v(0.52, 0.37);
+        let base = simplex_spline(&c, &p);
+        let mut perm = [0usize, 1, 2, 3, 4];
+        // Heap's algorithm over all 120 orderings.
+        let mut cnt = [0usize; 5];
+        let mut i = 0;
+        let mut worst: f64 = 0.0;
+        while i < 5 {
+            if cnt[i] < i {
+                if i % 2 == 0 { perm.swap(0, i) } else { perm.swap(cnt[i], i) }
+                let k: Vec<Vec2> = perm.iter().map(|&j| c[j]).collect();
+                let j = simplex_spline(&k, &p);
+                worst = worst.max((j.value - base.value).abs()).max((j.hess - base.hess).norm());
+                cnt[i] += 1;
+                i = 0;
+            } else {
+                cnt[i] = 0;
+                i += 1;
+            }
+        }
+        assert!(worst < 1e-12, "order dependence {worst}");
+    }
+
+    /// Half-open triangles of a triangulation tile the plane: every vertex/edge point is in exactly one.
+    #[test]
+    fn half_open_partition() {
+        // 3x3 grid of squares, each split by a "/" diagonal.
+        let n = 3;
+        let mut tris = Vec::new();
+        for i in 0..n {
+            for j in 0..n {
+                let p = |a: usize, b: usize| v(a as f64 / n as f64, b as f64 / n as f64);
+                tris.push([p(i, j), p(i + 1, j), p(i + 1, j + 1)]);
+                tris.push([p(i, j), p(i + 1, j + 1), p(i, j + 1)]);
+            }
+        }
+        for a in 1..3 * n {
+            for b in 1..3 * n {
+                let p = v(a as f64 / (3 * n) as f64, b as f64 / (3 * n) as f64);
+                let count = tris.iter().filter(|t| in_half_open(&p, t)).count();
+                assert_eq!(count, 1, "point {p:?}");
+            }
+        }
+        // vertices and edge midpoints
+        for a in 1..2 * n {
+            for b in 1..2 * n {
+                let p = v(a as f64 / (2 * n) as f64, b as f64 / (2 * n) as f64);
+                let count = tris.iter().filter(|t| in_half_open(&p, t)).count();
+                assert_eq!(count, 1, "point {p:?}");
+            }
+        }
+    }
+}

@@ -1,0 +1,20 @@
+//! # rkdms
+//!
+//! Rotation-free Kirchhoff-Love shells on quadratic DMS-splines and their reproducing-kernel
+//! correction (RKDMS, Chang, Tian & Hu, CMES 2023), with the baselines the paper compares against.
+//!
+//! Layers (the module layout follows the mathematics):
+//! * [`mesh`]: planar triangulations of the parametric domain (generators, topology, file input).
+//! * [`basis`]: simplex splines, knot clouds, DMS, RKDMS and Bézier bases behind one interface.
+//! * [`quadrature`]: triangle rules, composite sub-triangle rules and knot-arrangement cells.
+//! * [`linalg`]: sparsity patterns, sparse assembly, linear-constraint elimination, faer solves.
+//! * [`plate`]: the linear acid tests on the basis (plane stress, Kirchhoff plate).
+
+pub mod basis;
+pub mod error;
+pub mod geom;
+pub mod linalg;
+pub mod mesh;
+pub mod quadrature;
+
+pub use error::{Error, Result};

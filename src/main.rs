@@ -1,0 +1,4 @@
+//! The `rkdms` command line.
+fn main() {
+    println!("rkdms {}", env!("CARGO_PKG_VERSION"));
+}
