@@ -16,7 +16,11 @@ pub fn d(a: &Vec2, b: &Vec2, c: &Vec2) -> f64 {
 #[inline]
 pub fn barycentric(p: &Vec2, w: &[Vec2; 3]) -> ([f64; 3], [Vec2; 3]) {
     let dw = d(&w[0], &w[1], &w[2]);
-    let l = [d(p, &w[1], &w[2]) / dw, d(&w[0], p, &w[2]) / dw, d(&w[0], &w[1], p) / dw];
+    let l = [
+        d(p, &w[1], &w[2]) / dw,
+        d(&w[0], p, &w[2]) / dw,
+        d(&w[0], &w[1], p) / dw,
+    ];
     let g = [
         Vec2::new(w[1].y - w[2].y, w[2].x - w[1].x) / dw,
         Vec2::new(w[2].y - w[0].y, w[0].x - w[2].x) / dw,

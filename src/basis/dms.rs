@@ -1,1 +1,239 @@
-//! placeholder
+//! Quadratic DMS-splines (paper Eq. 4) merged to one function per node (dms.md §2).
+//!
+//! For a triangle `I = [t0, t1, t2]` and `|β| = 2`, `N_β^I = |d(t_{0,β0}, t_{1,β1}, t_{2,β2})| M(· | V_β^I)`.
+//! The function of β = 200/020/002 belongs to a vertex node, 110/011/101 to an edge-midpoint node;
+//! functions of all triangles mapped to one node are summed into one merged function `Ñ_a`
+//! (V + E functions). The merged basis is C¹ (knots in general position), a partition of unity
+//! (with `Out` boundary clouds) and spans all quadratics, but its coefficients are control points,
+//! not nodal values: use [`Basis::quasi_interpolate`] (the blossom quasi-interpolant of §2.3) to
+//! represent a given function.
+
+use super::knots::{BETAS, KnotNet, KnotParams, knot_set};
+use super::simplex::QuadraticPlan;
+use super::{Basis, BasisPoint, Jet};
+use crate::error::{Error, Result};
+use crate::geom::{Vec2, d};
+use crate::mesh::Mesh;
+
+/// Local node (index into [`Mesh::triangle_nodes`]) of each β in [`BETAS`] order.
+pub const BETA_NODE: [usize; 6] = [0, 3, 5, 1, 4, 2];
+
+#[derive(Clone, Debug)]
+struct DmsFunction {
+    plan: QuadraticPlan,
+    scale: f64,
+    node: u32,
+    knots: [Vec2; 5],
+}
+
+/// The merged quadratic DMS basis on a mesh.
+#[derive(Clone, Debug)]
+pub struct Dms {
+    mesh: Mesh,
+    net: KnotNet,
+    params: KnotParams,
+    funcs: Vec<DmsFunction>,
+    /// Per triangle: indices of the functions whose support may meet it.
+    cand: Vec<Vec<u32>>,
+}
+
+fn bbox(pts: &[Vec2]) -> (Vec2, Vec2) {
+    let (mut lo, mut hi) = (pts[0], pts[0]);
+    for p in &pts[1..] {
+        lo = lo.inf(p);
+        hi = hi.sup(p);
+    }
+    (lo, hi)
+}
+
+fn overlap(a: &(Vec2, Vec2), b: &(Vec2, Vec2)) -> bool {
+    a.0.x <= b.1.x && b.0.x <= a.1.x && a.0.y <= b.1.y && b.0.y <= a.1.y
+}
+
+impl Dms {
+    pub fn new(mesh: Mesh, params: &KnotParams) -> Result<Dms> {
+        let net = KnotNet::build(&mesh, params)?;
+        let nt = mesh.num_triangles();
+        let mut funcs = Vec::with_capacity(6 * nt);
+        for t in 0..nt {
+            let c = net.triangle_clouds(&mesh, t);
+            let nodes = mesh.triangle_nodes(t);
+            for (b, beta) in BETAS.iter().enumerate() {
+                let knots = knot_set(&c, beta);
+                let scale = d(&c[0][beta[0]], &c[1][beta[1]], &c[2][beta[2]]).abs();
+                funcs.push(DmsFunction {
+                    plan: QuadraticPlan::new(&knots),
+                    scale,
+                    node: nodes[BETA_NODE[b]],
+                    knots,
+                });
+            }
+        }
+        let fbox: Vec<(Vec2, Vec2)> = funcs.iter().map(|f| bbox(&f.knots)).collect();
+        let mut cand = Vec::with_capacity(nt);
+        for t in 0..nt {
+            let tb = bbox(&mesh.triangle_points(t));
+            let mut near: Vec<u32> = mesh.triangles[t]
+                .iter()
+                .flat_map(|&v| mesh.vertex_triangles(v as usize).iter().copied())
+                .collect();
+            near.sort_unstable();
+            near.dedup();
+            let mut list = Vec::new();
+            for i in near {
+                for b in 0..6 {
+                    let f = 6 * i as usize + b;
+                    if overlap(&fbox[f], &tb) {
+                        list.push(f as u32);
+                    }
+                }
+            }
+            cand.push(list);
+        }
+        Ok(Dms {
+            mesh,
+            net,
+            params: params.clone(),
+            funcs,
+            cand,
+        })
+    }
+
+    pub fn knot_net(&self) -> &KnotNet {
+        &self.net
+    }
+    pub fn knot_params(&self) -> &KnotParams {
+        &self.params
+    }
+
+    /// Direction from `p` towards the inside of triangle `t`: one-sided second derivatives on knot
+    /// lines, element edges and the domain boundary are taken from the side of `t`.
+    fn inward_direction(&self, t: usize, p: &Vec2) -> Vec2 {
+        let [a, b, c] = self.mesh.triangle_points(t);
+        let g = (a + b + c) / 3.0;
+        let r = g - p;
+        if r.norm_squared() > 0.0 {
+            r
+        } else {
+            Vec2::new(1.0, 0.0)
+        }
+    }
+
+    /// The unmerged functions `N_β^I` nonzero at `p` in triangle `t`: (triangle, β index, value jet).
+    pub fn eval_unmerged(&self, t: usize, p: &Vec2) -> Vec<(usize, usize, super::simplex::Jet2)> {
+        let mut out = Vec::new();
+        for &f in &self.cand[t] {
+            let fu = &self.funcs[f as usize];
+            let j = fu.plan.eval_dir(p, &self.inward_direction(t, p));
+            if j.value != 0.0 || j.grad != Vec2::zeros() || j.hess.norm() != 0.0 {
+                out.push((
+                    f as usize / 6,
+                    f as usize % 6,
+                    super::simplex::Jet2 {
+                        value: fu.scale * j.value,
+                        grad: fu.scale * j.grad,
+                        hess: fu.scale * j.hess,
+                    },
+                ));
+            }
+        }
+        out
+    }
+}
+
+impl Basis for Dms {
+    fn name(&self) -> &'static str {
+        "dms"
+    }
+    fn mesh(&self) -> &Mesh {
+        &self.mesh
+    }
+    fn eval(&self, t: usize, p: &Vec2, out: &mut BasisPoint) -> Result<()> {
+        if t >= self.mesh.num_triangles() {
+            return Err(Error::Basis(format!("triangle {t} does not exist")));
+        }
+        if !(p.x.is_finite() && p.y.is_finite()) {
+            return Err(Error::Basis(format!(
+                "non-finite evaluation point ({}, {})",
+                p.x, p.y
+            )));
+        }
+        out.clear();
+        let r = self.inward_direction(t, p);
+        for &f in &self.cand[t] {
+            let fu = &self.funcs[f as usize];
+            if !fu.plan.may_contain(p) {
+                continue;
+            }
+            let j = fu.plan.eval_dir(p, &r);
+            if j.value == 0.0 && j.grad == Vec2::zeros() && j.hess.norm() == 0.0 {
+                continue;
+            }
+            let s = fu.scale;
+            let h = j.hess3();
+            let val = s * j.value;
+            let g = [s * j.grad.x, s * j.grad.y];
+            let hh = [s * h[0], s * h[1], s * h[2]];
+            match out.nodes.iter().position(|&n| n == fu.node) {
+                Some(k) => {
+                    out.value[k] += val;
+                    out.grad[k][0] += g[0];
+                    out.grad[k][1] += g[1];
+                    for c in 0..3 {
+                        out.hess[k][c] += hh[c];
+                    }
+                }
+                None => out.push(fu.node, val, g, hh),
+            }
+        }
+        Ok(())
+    }
+
+    /// Blossom quasi-interpolant (dms.md §2.3), exact on P2:
+    /// `c_v = f(v) + ½ ∇f(v)·(v₁ − v)`, `c_e = f(m) − ⅛ (b − a)ᵀ ∇²f(m) (b − a)`.
+    fn quasi_interpolate(&self, f: &dyn Fn(&Vec2) -> Jet) -> Vec<f64> {
+        let m = &self.mesh;
+        let nv = m.num_vertices();
+        let mut c = vec![0.0; m.num_nodes()];
+        for v in 0..nv {
+            let (val, g, _) = f(&m.vertices[v]);
+            let dv = self.net.clouds[v][1] - m.vertices[v];
+            c[v] = val + 0.5 * (g[0] * dv.x + g[1] * dv.y);
+        }
+        for (e, [a, b]) in m.edges.iter().enumerate() {
+            let (pa, pb) = (m.vertices[*a as usize], m.vertices[*b as usize]);
+            let mid = 0.5 * (pa + pb);
+            let (val, _, h) = f(&mid);
+            let t = pb - pa;
+            c[nv + e] =
+                val - 0.125 * (h[0] * t.x * t.x + 2.0 * h[1] * t.x * t.y + h[2] * t.y * t.y);
+        }
+        c
+    }
+
+    fn break_segments(&self, t: usize) -> Vec<[Vec2; 2]> {
+        let tb = bbox(&self.mesh.triangle_points(t));
+        let mut segs: Vec<[Vec2; 2]> = Vec::new();
+        let mut seen = std::collections::HashSet::new();
+        for &f in &self.cand[t] {
+            let k = &self.funcs[f as usize].knots;
+            for a in 0..5 {
+                for b in a + 1..5 {
+                    let (p, q) = if (k[a].x, k[a].y) <= (k[b].x, k[b].y) {
+                        (k[a], k[b])
+                    } else {
+                        (k[b], k[a])
+                    };
+                    let key = [p.x.to_bits(), p.y.to_bits(), q.x.to_bits(), q.y.to_bits()];
+                    if !seen.insert(key) {
+                        continue;
+                    }
+                    if overlap(&bbox(&[p, q]), &tb) {
+                        segs.push([p, q]);
+                    }
+                }
+            }
+        }
+        segs
+    }
+}

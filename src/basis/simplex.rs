@@ -32,7 +32,11 @@ impl Jet2 {
     };
     /// Hessian as (ξξ, ξη, ηη).
     pub fn hess3(&self) -> [f64; 3] {
-        [self.hess[(0, 0)], 0.5 * (self.hess[(0, 1)] + self.hess[(1, 0)]), self.hess[(1, 1)]]
+        [
+            self.hess[(0, 0)],
+            0.5 * (self.hess[(0, 1)] + self.hess[(1, 0)]),
+            self.hess[(1, 1)],
+        ]
     }
 }
 
@@ -40,11 +44,23 @@ impl Jet2 {
 /// is the same in every triangle that contains it (exact antisymmetry in floating point).
 #[inline]
 fn orient_canonical(p: &Vec2, a: &Vec2, b: &Vec2) -> f64 {
-    if (a.x, a.y) <= (b.x, b.y) { d(p, a, b) } else { -d(p, b, a) }
+    if (a.x, a.y) <= (b.x, b.y) {
+        d(p, a, b)
+    } else {
+        -d(p, b, a)
+    }
 }
 
-/// Half-open membership `p ∈ [T)` for a non-degenerate triangle (either orientation).
+/// Half-open membership `p ∈ [T)` for a non-degenerate triangle (either orientation), with the
+/// standard direction `r = (1, 0⁺)`.
 pub fn in_half_open(p: &Vec2, t: &[Vec2; 3]) -> bool {
+    in_half_open_dir(p, t, &Vec2::new(1.0, 0.0))
+}
+
+/// Half-open membership with respect to direction `r`: `p + ε r + ε² r⊥` lies in the open triangle
+/// for all small `ε > 0` (`r⊥` = `r` turned by +90°). Choosing `r` towards the inside of an element
+/// gives one-sided second derivatives from that element, also on the domain boundary.
+pub fn in_half_open_dir(p: &Vec2, t: &[Vec2; 3], r: &Vec2) -> bool {
     let s = d(&t[0], &t[1], &t[2]);
     if s == 0.0 {
         return false;
@@ -60,10 +76,11 @@ pub fn in_half_open(p: &Vec2, t: &[Vec2; 3]) -> bool {
         if num < 0.0 {
             return false;
         }
-        // On the edge line: decide by the direction r = (1, 0+), i.e. by ∇λ_i lexicographically.
-        let gx = sign * (a.y - b.y);
-        let gy = sign * (b.x - a.x);
-        if gx > 0.0 || (gx == 0.0 && gy > 0.0) {
+        // On the edge line: decide by the perturbation direction.
+        let g = Vec2::new(sign * (a.y - b.y), sign * (b.x - a.x));
+        let gr = g.dot(r);
+        let gperp = g.x * (-r.y) + g.y * r.x;
+        if gr > 0.0 || (gr == 0.0 && gperp > 0.0) {
             continue;
         }
         return false;
@@ -100,7 +117,10 @@ fn rec(knots: &[Vec2], mask: u32, x: &Vec2) -> Jet2 {
         if dv == 0.0 || !in_half_open(x, &t) {
             return Jet2::ZERO;
         }
-        return Jet2 { value: 1.0 / dv.abs(), ..Jet2::ZERO };
+        return Jet2 {
+            value: 1.0 / dv.abs(),
+            ..Jet2::ZERO
+        };
     }
     let Some(w) = best_triple(knots, mask) else {
         return Jet2::ZERO;
@@ -125,7 +145,10 @@ fn rec(knots: &[Vec2], mask: u32, x: &Vec2) -> Jet2 {
 /// The simplex spline `M(x | V)` of degree `|V| − 3` (|V| = 3, 4 or 5), its gradient and Hessian.
 /// Second derivatives are piecewise constant for degree 2 and one-sided under the half-open rule.
 pub fn simplex_spline(knots: &[Vec2], x: &Vec2) -> Jet2 {
-    assert!((3..=5).contains(&knots.len()), "simplex splines of degree 0-2 take 3-5 knots");
+    assert!(
+        (3..=5).contains(&knots.len()),
+        "simplex splines of degree 0-2 take 3-5 knots"
+    );
     rec(knots, (1u32 << knots.len()) - 1, x)
 }
 
@@ -138,6 +161,171 @@ pub fn in_bbox(knots: &[Vec2], x: &Vec2) -> bool {
         hi = hi.sup(k);
     }
     x.x >= lo.x && x.x <= hi.x && x.y >= lo.y && x.y <= hi.y
+}
+
+/// A degree-0 leaf: a knot triangle and `1/|d|` (0 for a collinear triple).
+#[derive(Clone, Copy, Debug)]
+struct Leaf {
+    t: [Vec2; 3],
+    inv: f64,
+}
+
+impl Leaf {
+    fn new(t: [Vec2; 3]) -> Leaf {
+        let dv = d(&t[0], &t[1], &t[2]);
+        Leaf {
+            t,
+            inv: if dv == 0.0 { 0.0 } else { 1.0 / dv.abs() },
+        }
+    }
+    #[inline]
+    fn eval(&self, x: &Vec2, r: &Vec2) -> f64 {
+        if self.inv != 0.0 && in_half_open_dir(x, &self.t, r) {
+            self.inv
+        } else {
+            0.0
+        }
+    }
+}
+
+/// One recursion level: the triple W, its determinant and barycentric gradients.
+#[derive(Clone, Copy, Debug)]
+struct Level {
+    w: [Vec2; 3],
+    dw: f64,
+    glam: [Vec2; 3],
+}
+
+impl Level {
+    fn new(w: [Vec2; 3]) -> Level {
+        let (_, glam) = barycentric(&w[0], &w);
+        Level {
+            w,
+            dw: d(&w[0], &w[1], &w[2]),
+            glam,
+        }
+    }
+    #[inline]
+    fn lambda(&self, x: &Vec2) -> [f64; 3] {
+        let w = &self.w;
+        [
+            d(x, &w[1], &w[2]) / self.dw,
+            d(&w[0], x, &w[2]) / self.dw,
+            d(&w[0], &w[1], x) / self.dw,
+        ]
+    }
+}
+
+#[derive(Clone, Debug)]
+struct Linear {
+    level: Option<Level>,
+    leaves: [Leaf; 3],
+}
+
+/// A quadratic simplex spline with its recursion tree precomputed (the choice of W per subset,
+/// barycentric gradients, leaf determinants), so that evaluation is pure arithmetic.
+/// Produces exactly the values of [`simplex_spline`].
+#[derive(Clone, Debug)]
+pub struct QuadraticPlan {
+    level: Option<Level>,
+    kids: Vec<Linear>,
+    lo: Vec2,
+    hi: Vec2,
+}
+
+impl QuadraticPlan {
+    pub fn new(knots: &[Vec2; 5]) -> QuadraticPlan {
+        let (mut lo, mut hi) = (knots[0], knots[0]);
+        for k in &knots[1..] {
+            lo = lo.inf(k);
+            hi = hi.sup(k);
+        }
+        let full = 0b11111u32;
+        let Some(w) = best_triple(knots, full) else {
+            return QuadraticPlan {
+                level: None,
+                kids: Vec::new(),
+                lo,
+                hi,
+            };
+        };
+        let level = Level::new([knots[w[0]], knots[w[1]], knots[w[2]]]);
+        let kids = (0..3)
+            .map(|i| {
+                let mask = full & !(1 << w[i]);
+                let idx: Vec<usize> = (0..5).filter(|j| mask & (1 << j) != 0).collect();
+                let sub: Vec<Vec2> = idx.iter().map(|&j| knots[j]).collect();
+                match best_triple(&sub, 0b1111) {
+                    None => Linear {
+                        level: None,
+                        leaves: [Leaf::new([sub[0], sub[1], sub[2]]); 3],
+                    },
+                    Some(w2) => {
+                        let lvl = Level::new([sub[w2[0]], sub[w2[1]], sub[w2[2]]]);
+                        let leaves = [0, 1, 2].map(|k| {
+                            let m = 0b1111u32 & !(1 << w2[k]);
+                            let t: Vec<Vec2> = (0..4)
+                                .filter(|j| m & (1 << j) != 0)
+                                .map(|j| sub[j])
+                                .collect();
+                            Leaf::new([t[0], t[1], t[2]])
+                        });
+                        Linear {
+                            level: Some(lvl),
+                            leaves,
+                        }
+                    }
+                }
+            })
+            .collect();
+        QuadraticPlan {
+            level: Some(level),
+            kids,
+            lo,
+            hi,
+        }
+    }
+
+    /// True if `x` can be in the support (closed bounding box of the knots).
+    #[inline]
+    pub fn may_contain(&self, x: &Vec2) -> bool {
+        x.x >= self.lo.x && x.x <= self.hi.x && x.y >= self.lo.y && x.y <= self.hi.y
+    }
+
+    pub fn eval(&self, x: &Vec2) -> Jet2 {
+        self.eval_dir(x, &Vec2::new(1.0, 0.0))
+    }
+
+    /// Evaluation with the half-open rule in direction `r` (see [`in_half_open_dir`]).
+    pub fn eval_dir(&self, x: &Vec2, r: &Vec2) -> Jet2 {
+        let Some(level) = &self.level else {
+            return Jet2::ZERO;
+        };
+        if !self.may_contain(x) {
+            return Jet2::ZERO;
+        }
+        let lam = level.lambda(x);
+        let mut out = Jet2::ZERO;
+        for (i, kid) in self.kids.iter().enumerate() {
+            let Some(l1) = &kid.level else { continue };
+            let m = [
+                kid.leaves[0].eval(x, r),
+                kid.leaves[1].eval(x, r),
+                kid.leaves[2].eval(x, r),
+            ];
+            if m == [0.0; 3] {
+                continue;
+            }
+            let lam1 = l1.lambda(x);
+            let v1 = lam1[0] * m[0] + lam1[1] * m[1] + lam1[2] * m[2];
+            let g1 = l1.glam[0] * m[0] + l1.glam[1] * m[1] + l1.glam[2] * m[2];
+            out.value += lam[i] * v1;
+            out.grad += 2.0 * level.glam[i] * v1;
+            out.hess += 2.0 * level.glam[i] * g1.transpose();
+        }
+        out.hess = 0.5 * (out.hess + out.hess.transpose());
+        out
+    }
 }
 
 #[cfg(test)]
@@ -165,16 +353,41 @@ mod tests {
         let j = simplex_spline(&b, &v(0.45, 0.35));
         assert!(close(j.value, 1.642036124795, 1e-10));
         assert!(close(j.grad.x, 1.642036125, 1e-8) && close(j.grad.y, 8.210180624, 1e-8));
-        let c = [v(0.2, 0.2), v(0.6, 0.1), v(0.9, 0.3), v(0.7, 0.7), v(0.4, 0.6)];
+        let c = [
+            v(0.2, 0.2),
+            v(0.6, 0.1),
+            v(0.9, 0.3),
+            v(0.7, 0.7),
+            v(0.4, 0.6),
+        ];
         let cases = [
-            (v(0.5, 0.4), 1.016988171787, [5.2885607684, -0.8589346670], [-84.28991030, -1.92109232, -63.33253949]),
-            (v(0.45, 0.35), 0.713675213675, [5.2991452991, 0.6837606838], [1.70940171, 32.47863248, -49.57264957]),
-            (v(0.6, 0.3), 0.912836389617, [-2.9483210288, 5.2822100500], [-84.28991030, -1.92109232, -63.33253949]),
+            (
+                v(0.5, 0.4),
+                1.016988171787,
+                [5.2885607684, -0.8589346670],
+                [-84.28991030, -1.92109232, -63.33253949],
+            ),
+            (
+                v(0.45, 0.35),
+                0.713675213675,
+                [5.2991452991, 0.6837606838],
+                [1.70940171, 32.47863248, -49.57264957],
+            ),
+            (
+                v(0.6, 0.3),
+                0.912836389617,
+                [-2.9483210288, 5.2822100500],
+                [-84.28991030, -1.92109232, -63.33253949],
+            ),
         ];
         for (p, m, g, h) in cases {
             let j = simplex_spline(&c, &p);
             assert!(close(j.value, m, 1e-10), "{} vs {m}", j.value);
-            assert!(close(j.grad.x, g[0], 1e-8) && close(j.grad.y, g[1], 1e-8), "{:?}", j.grad);
+            assert!(
+                close(j.grad.x, g[0], 1e-8) && close(j.grad.y, g[1], 1e-8),
+                "{:?}",
+                j.grad
+            );
             let h3 = j.hess3();
             for k in 0..3 {
                 assert!(close(h3[k], h[k], 1e-7), "{h3:?} vs {h:?}");
@@ -185,7 +398,13 @@ mod tests {
     /// Midpoint-rule integral on a fine grid: ∫M = 1/((n+1)(n+2)).
     #[test]
     fn integrals() {
-        let c = [v(0.2, 0.2), v(0.6, 0.1), v(0.9, 0.3), v(0.7, 0.7), v(0.4, 0.6)];
+        let c = [
+            v(0.2, 0.2),
+            v(0.6, 0.1),
+            v(0.9, 0.3),
+            v(0.7, 0.7),
+            v(0.4, 0.6),
+        ];
         for (n, knots) in [(0usize, &c[..3]), (1, &c[..4]), (2, &c[..])] {
             let m = 600;
             let hh = 1.0 / m as f64;
@@ -197,18 +416,29 @@ mod tests {
                 }
             }
             let exact = 1.0 / ((n + 1) * (n + 2)) as f64;
-            assert!((s - exact).abs() < 2e-3 * exact.max(0.1), "n={n}: {s} vs {exact}");
+            assert!(
+                (s - exact).abs() < 2e-3 * exact.max(0.1),
+                "n={n}: {s} vs {exact}"
+            );
         }
     }
 
     /// Finite differences of value and gradient against the exact gradient and Hessian.
     #[test]
     fn derivatives_match_finite_differences() {
-        let c = [v(0.2, 0.2), v(0.6, 0.1), v(0.9, 0.3), v(0.7, 0.7), v(0.4, 0.6)];
+        let c = [
+            v(0.2, 0.2),
+            v(0.6, 0.1),
+            v(0.9, 0.3),
+            v(0.7, 0.7),
+            v(0.4, 0.6),
+        ];
         let h = 1e-6;
         let mut rng = 12345u64;
         let mut next = || {
-            rng = rng.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            rng = rng
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             (rng >> 11) as f64 / (1u64 << 53) as f64
         };
         let mut checked = 0;
@@ -246,10 +476,39 @@ mod tests {
         }
     }
 
+    /// The precomputed plan gives the same jets as the plain recursion.
+    #[test]
+    fn plan_matches_recursion() {
+        let c = [
+            v(0.2, 0.2),
+            v(0.6, 0.1),
+            v(0.9, 0.3),
+            v(0.7, 0.7),
+            v(0.4, 0.6),
+        ];
+        let plan = QuadraticPlan::new(&c);
+        for i in 0..40 {
+            for j in 0..40 {
+                let p = v(0.15 + 0.8 * i as f64 / 39.0, 0.05 + 0.7 * j as f64 / 39.0);
+                let a = simplex_spline(&c, &p);
+                let b = plan.eval(&p);
+                assert!((a.value - b.value).abs() < 1e-13);
+                assert!((a.grad - b.grad).norm() < 1e-12);
+                assert!((a.hess - b.hess).norm() < 1e-10);
+            }
+        }
+    }
+
     /// The value does not depend on the knot order (and so not on the choice of W).
     #[test]
     fn independent_of_knot_order() {
-        let c = [v(0.2, 0.2), v(0.6, 0.1), v(0.9, 0.3), v(0.7, 0.7), v(0.4, 0.6)];
+        let c = [
+            v(0.2, 0.2),
+            v(0.6, 0.1),
+            v(0.9, 0.3),
+            v(0.7, 0.7),
+            v(0.4, 0.6),
+        ];
         let p = v(0.52, 0.37);
         let base = simplex_spline(&c, &p);
         let mut perm = [0usize, 1, 2, 3, 4];
@@ -259,10 +518,16 @@ mod tests {
         let mut worst: f64 = 0.0;
         while i < 5 {
             if cnt[i] < i {
-                if i % 2 == 0 { perm.swap(0, i) } else { perm.swap(cnt[i], i) }
+                if i % 2 == 0 {
+                    perm.swap(0, i)
+                } else {
+                    perm.swap(cnt[i], i)
+                }
                 let k: Vec<Vec2> = perm.iter().map(|&j| c[j]).collect();
                 let j = simplex_spline(&k, &p);
-                worst = worst.max((j.value - base.value).abs()).max((j.hess - base.hess).norm());
+                worst = worst
+                    .max((j.value - base.value).abs())
+                    .max((j.hess - base.hess).norm());
                 cnt[i] += 1;
                 i = 0;
             } else {

@@ -61,15 +61,22 @@ impl Mesh {
                 }
             }
             if tri[0] == tri[1] || tri[1] == tri[2] || tri[0] == tri[2] {
-                return Err(Error::Mesh(format!("triangle {t} repeats a vertex: {tri:?}")));
+                return Err(Error::Mesh(format!(
+                    "triangle {t} repeats a vertex: {tri:?}"
+                )));
             }
             let [a, b, c] = tri.map(|v| vertices[v as usize]);
             for p in [a, b, c] {
                 if !p.x.is_finite() || !p.y.is_finite() {
-                    return Err(Error::Mesh(format!("triangle {t} has a non-finite vertex {p:?}")));
+                    return Err(Error::Mesh(format!(
+                        "triangle {t} has a non-finite vertex {p:?}"
+                    )));
                 }
             }
-            let h2 = (b - a).norm_squared().max((c - b).norm_squared()).max((a - c).norm_squared());
+            let h2 = (b - a)
+                .norm_squared()
+                .max((c - b).norm_squared())
+                .max((a - c).norm_squared());
             scale = scale.max(h2);
             let area2 = d(&a, &b, &c);
             if area2.abs() <= 1e-12 * h2 {
@@ -226,7 +233,10 @@ impl Mesh {
     }
     /// Tag id by name.
     pub fn tag_id(&self, name: &str) -> Option<u32> {
-        self.tag_names.iter().position(|n| n == name).map(|i| i as u32)
+        self.tag_names
+            .iter()
+            .position(|n| n == name)
+            .map(|i| i as u32)
     }
     /// Boundary edges carrying `tag`.
     pub fn tagged_edges(&self, tag: u32) -> impl Iterator<Item = usize> + '_ {
@@ -254,7 +264,8 @@ impl Mesh {
     /// found by brute force; `None` if `p` lies outside every half-open triangle.
     /// Points on the boundary may be in no half-open triangle: use [`Mesh::locate_closed`] there.
     pub fn locate(&self, p: &Vec2) -> Option<usize> {
-        (0..self.triangles.len()).find(|&t| crate::basis::simplex::in_half_open(p, &self.triangle_points(t)))
+        (0..self.triangles.len())
+            .find(|&t| crate::basis::simplex::in_half_open(p, &self.triangle_points(t)))
     }
     /// A triangle whose closed hull contains `p` (within a relative tolerance), preferring the
     /// half-open owner. Errors name the point if it lies outside the domain.
