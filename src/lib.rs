@@ -11,6 +11,7 @@
 //! * [`plate`]: the linear acid tests on the basis (plane stress, Kirchhoff plate).
 
 pub mod basis;
+pub mod constraints;
 pub mod error;
 pub mod geom;
 pub mod linalg;

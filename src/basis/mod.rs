@@ -14,6 +14,7 @@ pub mod dms;
 pub mod knots;
 pub mod rk;
 pub mod simplex;
+pub mod table;
 
 use crate::error::Result;
 use crate::geom::Vec2;
@@ -89,5 +90,10 @@ pub trait Basis: Sync + Send {
     fn break_segments(&self, t: usize) -> Vec<[Vec2; 2]> {
         let _ = t;
         Vec::new()
+    }
+    /// False for bases that cannot be evaluated on mesh edges (RKDMS: singular moment matrix);
+    /// boundary conditions are then imposed slightly inside the boundary elements.
+    fn evaluable_on_edges(&self) -> bool {
+        true
     }
 }

@@ -162,4 +162,7 @@ impl Basis for Rk {
     fn break_segments(&self, t: usize) -> Vec<[Vec2; 2]> {
         self.dms.break_segments(t)
     }
+    fn evaluable_on_edges(&self) -> bool {
+        false
+    }
 }

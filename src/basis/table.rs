@@ -1,0 +1,122 @@
+//! Basis values precomputed at the quadrature points of every element.
+//!
+//! The reference configuration never changes, so splines, knot sets and RK moment matrices are
+//! evaluated once; assembly loops only read this table (struct of arrays, contiguous per element).
+
+use super::rk::Rk;
+use super::{Basis, BasisPoint};
+use crate::error::Result;
+use crate::geom::Vec2;
+use crate::quadrature::{QuadPoint, Rule, points};
+use rayon::prelude::*;
+
+/// Quadrature points of all elements with the nonzero basis functions at each point.
+#[derive(Clone, Debug, Default)]
+pub struct BasisTable {
+    /// `elem_qp[t]..elem_qp[t+1]`: quadrature points of element `t`.
+    pub elem_qp: Vec<u32>,
+    pub qp_pos: Vec<Vec2>,
+    /// Weights in the parametric domain (they sum to the triangle areas).
+    pub qp_w: Vec<f64>,
+    /// `qp_fn[q]..qp_fn[q+1]`: function entries at point `q`.
+    pub qp_fn: Vec<u32>,
+    pub node: Vec<u32>,
+    /// Index of `node` in `elem_nodes[t]` of the owning element (for element matrices).
+    pub local: Vec<u16>,
+    pub value: Vec<f64>,
+    pub grad: Vec<[f64; 2]>,
+    pub hess: Vec<[f64; 3]>,
+    /// Sorted union of the nodes active at any point of element `t`.
+    pub elem_nodes: Vec<Vec<u32>>,
+    /// Largest cond(D) over all points (RKDMS only; 1 otherwise).
+    pub max_cond: f64,
+    /// Median cond(D) (RKDMS only).
+    pub median_cond: f64,
+}
+
+struct ElemData {
+    qps: Vec<QuadPoint>,
+    nodes: Vec<u32>,
+    per_qp: Vec<BasisPoint>,
+    conds: Vec<f64>,
+}
+
+impl BasisTable {
+    /// Evaluates `basis` at the points of `rule` on every element (in parallel).
+    /// `rk` is the same basis when it is RKDMS, to record cond(D).
+    pub fn build(basis: &dyn Basis, rk: Option<&Rk>, rule: &Rule) -> Result<BasisTable> {
+        let mesh = basis.mesh();
+        let data: Vec<Result<ElemData>> = (0..mesh.num_triangles())
+            .into_par_iter()
+            .map(|t| {
+                let tri = mesh.triangle_points(t);
+                let segs = if matches!(rule, Rule::Cells { .. }) { basis.break_segments(t) } else { Vec::new() };
+                let mut qps = Vec::new();
+                points(rule, &tri, &segs, &mut qps)?;
+                let mut per_qp = Vec::with_capacity(qps.len());
+                let mut conds = Vec::new();
+                let mut nodes = Vec::new();
+                for q in &qps {
+                    let mut bp = BasisPoint::default();
+                    match rk {
+                        Some(rk) => conds.push(rk.eval_with_cond(t, &q.p, &mut bp)?),
+                        None => basis.eval(t, &q.p, &mut bp)?,
+                    }
+                    nodes.extend_from_slice(&bp.nodes);
+                    per_qp.push(bp);
+                }
+                nodes.sort_unstable();
+                nodes.dedup();
+                Ok(ElemData { qps, nodes, per_qp, conds })
+            })
+            .collect();
+        let mut tab = BasisTable { elem_qp: vec![0], qp_fn: vec![0], max_cond: 1.0, median_cond: 1.0, ..Default::default() };
+        let mut conds = Vec::new();
+        for d in data {
+            let d = d?;
+            for (q, bp) in d.qps.iter().zip(&d.per_qp) {
+                tab.qp_pos.push(q.p);
+                tab.qp_w.push(q.w);
+                for i in 0..bp.len() {
+                    tab.node.push(bp.nodes[i]);
+                    tab.local.push(d.nodes.binary_search(&bp.nodes[i]).unwrap() as u16);
+                    tab.value.push(bp.value[i]);
+                    tab.grad.push(bp.grad[i]);
+                    tab.hess.push(bp.hess[i]);
+                }
+                tab.qp_fn.push(tab.node.len() as u32);
+            }
+            conds.extend(d.conds);
+            tab.elem_nodes.push(d.nodes);
+            tab.elem_qp.push(tab.qp_pos.len() as u32);
+        }
+        if !conds.is_empty() {
+            conds.sort_by(f64::total_cmp);
+            tab.max_cond = *conds.last().unwrap();
+            tab.median_cond = conds[conds.len() / 2];
+        }
+        Ok(tab)
+    }
+
+    pub fn num_elements(&self) -> usize {
+        self.elem_nodes.len()
+    }
+    pub fn num_points(&self) -> usize {
+        self.qp_pos.len()
+    }
+    /// Quadrature point range of element `t`.
+    pub fn points_of(&self, t: usize) -> std::ops::Range<usize> {
+        self.elem_qp[t] as usize..self.elem_qp[t + 1] as usize
+    }
+    /// Function-entry range of point `q`.
+    pub fn functions_at(&self, q: usize) -> std::ops::Range<usize> {
+        self.qp_fn[q] as usize..self.qp_fn[q + 1] as usize
+    }
+    /// Mean number of nonzero functions per point.
+    pub fn mean_support(&self) -> f64 {
+        self.node.len() as f64 / self.qp_pos.len().max(1) as f64
+    }
+    pub fn max_support(&self) -> usize {
+        (0..self.num_points()).map(|q| self.functions_at(q).len()).max().unwrap_or(0)
+    }
+}
