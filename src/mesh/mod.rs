@@ -8,6 +8,7 @@
 
 pub mod generate;
 pub mod io;
+pub mod maps;
 
 use crate::error::{Error, Result};
 use crate::geom::{Vec2, d};
@@ -231,6 +232,19 @@ impl Mesh {
     /// Boundary edges carrying `tag`.
     pub fn tagged_edges(&self, tag: u32) -> impl Iterator<Item = usize> + '_ {
         (0..self.edges.len()).filter(move |&e| self.edge_tag[e] == tag)
+    }
+    /// The global index of the edge joining vertices `a` and `b` (in either order), if it exists.
+    pub fn find_edge(&self, a: u32, b: u32) -> Option<usize> {
+        if a as usize >= self.vertices.len() || b as usize >= self.vertices.len() {
+            return None;
+        }
+        let key = [a.min(b), a.max(b)];
+        self.vertex_triangles(a as usize).iter().find_map(|&t| {
+            self.tri_edges[t as usize]
+                .iter()
+                .find(|&&e| self.edges[e as usize] == key)
+                .map(|&e| e as usize)
+        })
     }
     /// Boundary edges (tagged or not).
     pub fn boundary_edges(&self) -> impl Iterator<Item = usize> + '_ {
