@@ -15,6 +15,7 @@ pub mod constraints;
 pub mod error;
 pub mod geom;
 pub mod linalg;
+pub mod plate;
 pub mod mesh;
 pub mod quadrature;
 

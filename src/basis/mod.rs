@@ -97,3 +97,20 @@ pub trait Basis: Sync + Send {
         true
     }
 }
+
+/// Value, gradient and Hessian of the field with coefficients `c` (one per node) at `p`.
+/// For bases that cannot be evaluated on edges (RKDMS) the point is moved `1e-4 h` towards the
+/// centroid of its triangle: the from-inside limit of dms.md §3.3.
+pub fn evaluate(basis: &dyn Basis, c: &[f64], p: &Vec2) -> Result<(f64, [f64; 2], [f64; 3])> {
+    let mesh = basis.mesh();
+    let t = mesh.locate_closed(p)?;
+    let mut x = *p;
+    if !basis.evaluable_on_edges() {
+        let [a, b, cc] = mesh.triangle_points(t);
+        let g = (a + b + cc) / 3.0;
+        x = p + 1e-4 * (g - p);
+    }
+    let mut bp = BasisPoint::default();
+    basis.eval(t, &x, &mut bp)?;
+    Ok(bp.interpolate(c))
+}

@@ -15,12 +15,8 @@ use crate::error::{Error, Result};
 use crate::geom::{Vec2, d};
 use crate::mesh::Mesh;
 
-/// One sparse constraint row: `Σ coef · u[dof] = rhs`.
-#[derive(Clone, Debug, PartialEq)]
-pub struct Row {
-    pub entries: Vec<(usize, f64)>,
-    pub rhs: f64,
-}
+/// One sparse constraint row `(Σ coef · u[dof], rhs)`, the form [`crate::linalg`] eliminates.
+pub use crate::linalg::ConstraintRow as Row;
 
 /// What is prescribed along an edge.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -143,7 +139,7 @@ pub fn edge_rows(
                 })
                 .filter(|(_, c)| *c != 0.0)
                 .collect();
-            rows.push(Row { entries, rhs: value(&x) });
+            rows.push((entries, value(&x)));
         }
     }
     Ok(rows)
@@ -164,6 +160,6 @@ pub fn nodal_rows(mesh: &Mesh, tags: &[u32], component: usize, ncomp: usize, val
     nodes.dedup();
     nodes
         .into_iter()
-        .map(|a| Row { entries: vec![(a * ncomp + component, 1.0)], rhs: value(&mesh.node_position(a)) })
+        .map(|a| (vec![(a * ncomp + component, 1.0)], value(&mesh.node_position(a))))
         .collect()
 }
