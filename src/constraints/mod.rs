@@ -59,13 +59,24 @@ fn gauss_legendre_01(n: usize) -> Vec<f64> {
     }
 }
 
-/// Parameters in (0, 1) along boundary edge `e` (from its first to its second vertex) at which
-/// constraint rows are placed, with the owning triangle and the outward unit normal.
-pub fn edge_sample_points(
-    basis: &dyn Basis,
-    e: usize,
-    pts: &EdgePoints,
-) -> Result<(usize, Vec2, Vec<Vec2>)> {
+/// A boundary edge cut into the pieces on which the trace of the basis is polynomial.
+#[derive(Clone, Debug)]
+pub struct EdgePieces {
+    /// The triangle owning the edge.
+    pub triangle: usize,
+    /// First and second vertex of the edge.
+    pub a: Vec2,
+    pub b: Vec2,
+    /// Outward unit normal (parametric).
+    pub normal: Vec2,
+    /// Breakpoints in [0, 1] along a→b, sorted, starting at 0 and ending at 1.
+    pub breaks: Vec<f64>,
+    /// Shortest edge of the owning triangle.
+    pub hmin: f64,
+}
+
+/// The pieces of boundary edge `e`: breakpoints where knot segments cross it.
+pub fn edge_pieces(basis: &dyn Basis, e: usize) -> Result<EdgePieces> {
     let mesh = basis.mesh();
     let t = mesh.edge_tris[e][0] as usize;
     if mesh.edge_tris[e][1] != crate::mesh::NONE {
@@ -79,7 +90,6 @@ pub fn edge_sample_points(
     if n.dot(&(centroid - a)) > 0.0 {
         n = -n;
     }
-    // Breakpoints: where knot segments cross the edge.
     let mut s = vec![0.0, 1.0];
     for seg in basis.break_segments(t) {
         let (p, q) = (seg[0], seg[1]);
@@ -97,15 +107,22 @@ pub fn edge_sample_points(
     s.sort_by(f64::total_cmp);
     s.dedup_by(|x, y| (*x - *y).abs() < 1e-12);
     let hmin = (tri[1] - tri[0]).norm().min((tri[2] - tri[1]).norm()).min((tri[0] - tri[2]).norm());
+    Ok(EdgePieces { triangle: t, a, b, normal: n, breaks: s, hmin })
+}
+
+/// Points along boundary edge `e` at which constraint rows are placed (Gauss points of every
+/// piece, moved `inward_offset × h` inside), with the owning triangle and the outward normal.
+pub fn edge_sample_points(basis: &dyn Basis, e: usize, pts: &EdgePoints) -> Result<(usize, Vec2, Vec<Vec2>)> {
+    let ep = edge_pieces(basis, e)?;
     let gl = gauss_legendre_01(pts.points_per_piece);
     let mut out = Vec::new();
-    for w in s.windows(2) {
+    for w in ep.breaks.windows(2) {
         for g in &gl {
             let sp = w[0] + g * (w[1] - w[0]);
-            out.push(a + sp * tan - pts.inward_offset * hmin * n);
+            out.push(ep.a + sp * (ep.b - ep.a) - pts.inward_offset * ep.hmin * ep.normal);
         }
     }
-    Ok((t, n, out))
+    Ok((ep.triangle, ep.normal, out))
 }
 
 /// Constraint rows prescribing `quantity` of field component `component` (of `ncomp` components
