@@ -18,5 +18,6 @@ pub mod linalg;
 pub mod plate;
 pub mod mesh;
 pub mod quadrature;
+pub mod study;
 
 pub use error::{Error, Result};

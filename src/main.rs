@@ -1,4 +1,64 @@
 //! The `rkdms` command line.
-fn main() {
-    println!("rkdms {}", env!("CARGO_PKG_VERSION"));
+use clap::{Parser, Subcommand};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+#[derive(Parser)]
+#[command(name = "rkdms", version, about = "Kirchhoff-Love shells on DMS / RKDMS splines")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Studies that choose defaults from measurements.
+    Study {
+        #[command(subcommand)]
+        what: Study,
+    },
+}
+
+#[derive(Subcommand)]
+enum Study {
+    /// Compare RKDMS, plain DMS and Bézier over knot offsets and quadrature rules.
+    Basis {
+        /// Print one JSON object on stdout (progress goes to stderr).
+        #[arg(long)]
+        json: bool,
+        /// A small grid (seconds instead of minutes).
+        #[arg(long)]
+        quick: bool,
+        /// Output directory for basis.json, basis.md and the charts.
+        #[arg(long, default_value = "out/study")]
+        out: PathBuf,
+    },
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Study { what: Study::Basis { json, quick, out } } => study_basis(json, quick, &out),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn study_basis(json: bool, quick: bool, out: &std::path::Path) -> rkdms::Result<()> {
+    use rkdms::study::basis::{StudyOptions, run, write_report};
+    let opts = if quick { StudyOptions::quick() } else { StudyOptions::full() };
+    let report = run(&opts, &mut |line| eprintln!("{line}"));
+    write_report(&report, out)?;
+    if json {
+        println!("{}", serde_json::to_string(&report).expect("report serializes"));
+    } else {
+        println!("{}", rkdms::study::basis::markdown(&report));
+    }
+    eprintln!("wrote {}", out.display());
+    Ok(())
 }

@@ -1,0 +1,753 @@
+//! `rkdms study basis`: the measurements that choose the default basis, knot offset and
+//! quadrature (issue 2). Every number comes from the code paths the solvers use.
+//!
+//! Part 1, properties (unit square, n × n × 2): partition-of-unity error, cond(D) (RKDMS), slope
+//! jump across mesh edges, membrane and bending patch-test residuals of the quadrature, spurious
+//! zero-energy modes of a free plate, support size and evaluation cost per quadrature point.
+//! Part 2, problems with exact answers, over a mesh sequence: simply supported and clamped square
+//! plates under uniform load (centre deflection) and the plate with a hole (L² stress error).
+
+use crate::basis::bezier::Bezier;
+use crate::basis::dms::Dms;
+use crate::basis::knots::KnotParams;
+use crate::basis::rk::Rk;
+use crate::basis::table::BasisTable;
+use crate::basis::{Basis, BasisPoint, evaluate};
+use crate::error::{Error, Result};
+use crate::geom::Vec2;
+use crate::linalg::{generalized_eigenvalues_dense, sparse_matvec, sparse_to_dense};
+use crate::mesh::Mesh;
+use crate::mesh::generate::{Diagonal, plate_with_hole_structured, rectangle};
+use crate::plate::exact::{CLAMPED_SQUARE_CENTRE, Kirsch, navier_uniform};
+use crate::plate::kirchhoff::{self, BcMethod, Support};
+use crate::plate::membrane::{self, Identity, MappedTable, PlaneStress};
+use crate::quadrature::Rule;
+use serde::{Deserialize, Serialize};
+use std::time::Instant;
+
+/// Which basis a study row uses.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum BasisKind {
+    Rkdms,
+    Dms,
+    Bezier,
+}
+
+impl BasisKind {
+    pub fn name(self) -> &'static str {
+        match self {
+            BasisKind::Rkdms => "rkdms",
+            BasisKind::Dms => "dms",
+            BasisKind::Bezier => "bezier",
+        }
+    }
+}
+
+/// One configuration of the study.
+#[derive(Clone, Debug, Serialize)]
+pub struct Config {
+    pub basis: BasisKind,
+    /// Knot offset ρ (ignored by Bézier, reported as 0).
+    pub offset: f64,
+    pub quadrature: Rule,
+}
+
+impl Config {
+    pub fn label(&self) -> String {
+        match self.basis {
+            BasisKind::Bezier => format!("bezier {}", self.quadrature),
+            b => format!("{} ρ={:.0}% {}", b.name(), 100.0 * self.offset, self.quadrature),
+        }
+    }
+}
+
+/// A basis built on a mesh, with its RK view when it is RKDMS.
+pub enum Built {
+    Rk(Rk),
+    Dms(Dms),
+    Bezier(Bezier),
+}
+
+impl Built {
+    pub fn new(cfg: &Config, mesh: Mesh) -> Result<Built> {
+        let kp = KnotParams { offset: cfg.offset, ..Default::default() };
+        Ok(match cfg.basis {
+            BasisKind::Rkdms => Built::Rk(Rk::new(Dms::new(mesh, &kp)?)),
+            BasisKind::Dms => Built::Dms(Dms::new(mesh, &kp)?),
+            BasisKind::Bezier => Built::Bezier(Bezier::new(mesh)),
+        })
+    }
+    pub fn basis(&self) -> &dyn Basis {
+        match self {
+            Built::Rk(b) => b,
+            Built::Dms(b) => b,
+            Built::Bezier(b) => b,
+        }
+    }
+    pub fn rk(&self) -> Option<&Rk> {
+        match self {
+            Built::Rk(b) => Some(b),
+            _ => None,
+        }
+    }
+    pub fn table(&self, rule: &Rule) -> Result<BasisTable> {
+        BasisTable::build(self.basis(), self.rk(), rule)
+    }
+}
+
+/// Measured properties of one configuration on the unit square.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct PropertyRow {
+    pub basis: BasisKind,
+    pub offset: f64,
+    pub quadrature: String,
+    pub n: usize,
+    pub dofs: usize,
+    /// max |Σ N − 1| (with h |Σ ∇N| and h² |Σ ∇²N|) over random, vertex, edge and knot-line points.
+    pub pu_error: f64,
+    pub pu_grad_error: f64,
+    pub pu_hess_error: f64,
+    /// cond(D) over the quadrature points (RKDMS; null otherwise).
+    pub cond_max: Option<f64>,
+    pub cond_median: Option<f64>,
+    /// h · max |[∇u]| across interior edges at ε = 1e-6 h, random coefficients in [−½, ½].
+    pub slope_jump: f64,
+    /// Interior-row residual of K c for an exactly represented linear displacement (membrane)
+    /// and quadratic deflection (bending), relative to Σ |K_ij c_j|: 0 means the patch test passes.
+    pub patch_membrane: f64,
+    pub patch_bending: f64,
+    /// Free plate: eigenvalues below 1 of K φ = λ M φ (exactly 3 for a sound C¹ basis) and λ₄.
+    pub zero_modes: Option<usize>,
+    pub lambda4: Option<f64>,
+    pub points_per_element: f64,
+    pub support_mean: f64,
+    pub support_max: usize,
+    /// Wall time of the basis table per quadrature point (values + gradients + Hessians), ns.
+    pub ns_per_point: f64,
+    pub error: Option<String>,
+}
+
+/// One solve of a problem with an exact answer.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct ProblemRow {
+    pub basis: BasisKind,
+    pub offset: f64,
+    pub quadrature: String,
+    /// `ss-plate`, `clamped-plate` or `plate-hole`.
+    pub problem: String,
+    pub n: usize,
+    pub dofs: usize,
+    pub h: f64,
+    /// Relative error of the headline quantity (centre deflection; L² stress error for the hole).
+    pub error: Option<f64>,
+    /// Convergence rate against the previous mesh of the same configuration.
+    pub rate: Option<f64>,
+    pub value: Option<f64>,
+    pub reference: f64,
+    pub seconds: f64,
+    pub failure: Option<String>,
+}
+
+/// The chosen default and why.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct DefaultChoice {
+    pub basis: BasisKind,
+    pub offset: f64,
+    pub quadrature: String,
+    pub reason: String,
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct StudyReport {
+    pub properties: Vec<PropertyRow>,
+    pub rows: Vec<ProblemRow>,
+    pub default: DefaultChoice,
+}
+
+/// Sizes of the study.
+#[derive(Clone, Debug)]
+pub struct StudyOptions {
+    pub offsets: Vec<f64>,
+    pub rules: Vec<Rule>,
+    /// Mesh for the property sweep (free plate uses min(n, 8)).
+    pub property_n: usize,
+    /// Mesh sequence for the problems.
+    pub problem_ns: Vec<usize>,
+    /// Configurations run over the whole mesh sequence (the others only on `property_n`).
+    pub convergence_configs: Vec<Config>,
+}
+
+impl StudyOptions {
+    pub fn full() -> StudyOptions {
+        let r = |s: &str| s.parse::<Rule>().unwrap();
+        StudyOptions {
+            offsets: vec![0.01, 0.02, 0.04, 0.08, 0.15, 0.25, 0.40],
+            rules: vec![r("paper"), r("gauss-deg6"), r("sub4-deg5"), r("sub8-deg5"), r("cells-deg2"), r("cells-deg4")],
+            property_n: 8,
+            problem_ns: vec![4, 8, 16, 32],
+            convergence_configs: default_convergence_configs(),
+        }
+    }
+    pub fn quick() -> StudyOptions {
+        let r = |s: &str| s.parse::<Rule>().unwrap();
+        StudyOptions {
+            offsets: vec![0.08, 0.40],
+            rules: vec![r("paper"), r("cells-deg2")],
+            property_n: 4,
+            problem_ns: vec![4, 8],
+            convergence_configs: vec![
+                Config { basis: BasisKind::Rkdms, offset: 0.08, quadrature: r("paper") },
+                Config { basis: BasisKind::Dms, offset: 0.40, quadrature: r("cells-deg2") },
+            ],
+        }
+    }
+}
+
+fn default_convergence_configs() -> Vec<Config> {
+    let r = |s: &str| s.parse::<Rule>().unwrap();
+    let c = |basis, offset, q: &str| Config { basis, offset, quadrature: r(q) };
+    vec![
+        // The paper's configurations.
+        c(BasisKind::Rkdms, 0.08, "paper"),
+        c(BasisKind::Dms, 0.08, "paper"),
+        c(BasisKind::Bezier, 0.0, "paper"),
+        // RKDMS with a fine rule.
+        c(BasisKind::Rkdms, 0.08, "sub8-deg5"),
+        c(BasisKind::Rkdms, 0.25, "sub8-deg5"),
+        // Plain DMS with exact cell integration across offsets.
+        c(BasisKind::Dms, 0.08, "cells-deg2"),
+        c(BasisKind::Dms, 0.15, "cells-deg2"),
+        c(BasisKind::Dms, 0.25, "cells-deg2"),
+        c(BasisKind::Dms, 0.40, "cells-deg2"),
+        c(BasisKind::Dms, 0.40, "cells-deg4"),
+        c(BasisKind::Dms, 0.40, "sub8-deg5"),
+    ]
+}
+
+fn unit_square(n: usize) -> Result<Mesh> {
+    rectangle(n, n, 0.0, 0.0, 1.0, 1.0, Diagonal::Slash)
+}
+
+/// Deterministic pseudo-random numbers in [0, 1) (splitmix64).
+struct Rng(u64);
+impl Rng {
+    fn next(&mut self) -> f64 {
+        self.0 = self.0.wrapping_add(0x9E3779B97F4A7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58476D1CE4E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D049BB133111EB);
+        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+    }
+}
+
+/// Partition-of-unity errors (value, h·gradient, h²·Hessian) at random, vertex, edge-midpoint and
+/// knot-line points of every triangle. RKDMS is sampled strictly inside triangles.
+pub fn partition_of_unity_error(basis: &dyn Basis) -> Result<(f64, f64, f64)> {
+    let mesh = basis.mesh();
+    let h = mesh.max_edge_length();
+    let ones = vec![1.0; mesh.num_nodes()];
+    let mut rng = Rng(17);
+    let mut bp = BasisPoint::default();
+    let (mut e0, mut e1, mut e2) = (0.0f64, 0.0f64, 0.0f64);
+    let on_edges = basis.evaluable_on_edges();
+    for t in 0..mesh.num_triangles() {
+        let [a, b, c] = mesh.triangle_points(t);
+        let g = (a + b + c) / 3.0;
+        let mut pts = Vec::new();
+        for _ in 0..6 {
+            let (u, v) = (rng.next(), rng.next());
+            let (u, v) = if u + v > 1.0 { (1.0 - u, 1.0 - v) } else { (u, v) };
+            pts.push(a + u * (b - a) + v * (c - a));
+        }
+        if on_edges {
+            pts.extend([a, b, c, 0.5 * (a + b), 0.5 * (b + c), 0.5 * (c + a)]);
+            for s in basis.break_segments(t).iter().take(20) {
+                let p = s[0] + rng.next() * (s[1] - s[0]);
+                let (l, _) = crate::geom::barycentric(&p, &[a, b, c]);
+                if l.iter().all(|&x| x >= 0.0) {
+                    pts.push(p);
+                }
+            }
+        } else {
+            // Keep RKDMS away from edges (its moment matrix is singular there).
+            for p in pts.iter_mut() {
+                *p = g + 0.9 * (*p - g);
+            }
+        }
+        for p in pts {
+            basis.eval(t, &p, &mut bp)?;
+            let (v, gr, hs) = bp.interpolate(&ones);
+            e0 = e0.max((v - 1.0).abs());
+            e1 = e1.max(h * gr[0].abs().max(gr[1].abs()));
+            e2 = e2.max(h * h * hs[0].abs().max(hs[1].abs()).max(hs[2].abs()));
+        }
+    }
+    Ok((e0, e1, e2))
+}
+
+/// h · max |[∇u]| across interior edges at distance ε·h on both sides, for random coefficients.
+pub fn slope_jump(basis: &dyn Basis, eps: f64) -> Result<f64> {
+    let mesh = basis.mesh();
+    let h = mesh.max_edge_length();
+    let mut rng = Rng(5);
+    let c: Vec<f64> = (0..mesh.num_nodes()).map(|_| rng.next() - 0.5).collect();
+    let mut bp = BasisPoint::default();
+    let mut worst = 0.0f64;
+    for e in 0..mesh.num_edges() {
+        let [t1, t2] = mesh.edge_tris[e];
+        if t2 == crate::mesh::NONE {
+            continue;
+        }
+        let [a, b] = mesh.edges[e].map(|v| mesh.vertices[v as usize]);
+        let tan = (b - a).normalize();
+        let nrm = Vec2::new(-tan.y, tan.x);
+        for k in 0..2 {
+            let s = 0.2 + 0.6 * (k as f64 + rng.next()) / 2.0;
+            let x = a + s * (b - a);
+            let mut g = [[0.0; 2]; 2];
+            for (i, t) in [t1 as usize, t2 as usize].into_iter().enumerate() {
+                let [p0, p1, p2] = mesh.triangle_points(t);
+                let cen = (p0 + p1 + p2) / 3.0;
+                let side = if nrm.dot(&(cen - x)) > 0.0 { 1.0 } else { -1.0 };
+                basis.eval(t, &(x + side * eps * h * nrm), &mut bp)?;
+                g[i] = bp.interpolate(&c).1;
+            }
+            worst = worst.max(h * ((g[0][0] - g[1][0]).powi(2) + (g[0][1] - g[1][1]).powi(2)).sqrt());
+        }
+    }
+    Ok(worst)
+}
+
+/// Nodes whose functions vanish with their gradients on the boundary: every vertex of every
+/// triangle containing the node is an interior vertex.
+fn interior_nodes(mesh: &Mesh) -> Vec<bool> {
+    let nv = mesh.num_vertices();
+    let mut ok = vec![true; mesh.num_nodes()];
+    for t in 0..mesh.num_triangles() {
+        let touches = mesh.triangles[t].iter().any(|&v| mesh.vertex_on_boundary[v as usize]);
+        if touches {
+            for (k, &n) in mesh.triangle_nodes(t).iter().enumerate() {
+                let _ = k;
+                ok[n as usize] = false;
+            }
+            // Vertex functions are supported on the whole star: mark the star's vertices too.
+            for &v in &mesh.triangles[t] {
+                ok[v as usize] = false;
+            }
+        }
+    }
+    // A vertex node is interior only if its whole star avoids the boundary.
+    for v in 0..nv {
+        if mesh.vertex_triangles(v).iter().any(|&t| mesh.triangles[t as usize].iter().any(|&w| mesh.vertex_on_boundary[w as usize])) {
+            ok[v] = false;
+        }
+    }
+    ok
+}
+
+/// Max over interior rows b of |(K c)_b| / Σ_j |K_bj c_j| (0 if the quadrature passes the test).
+fn row_residual(k: faer::sparse::SparseColMatRef<'_, usize, f64>, c: &[f64], rows: &[bool], dpn: usize) -> f64 {
+    let n = c.len();
+    let mut kc = vec![0.0; n];
+    sparse_matvec(k, c, &mut kc);
+    let abs_c: Vec<f64> = c.iter().map(|x| x.abs()).collect();
+    // Σ_j |K_bj| |c_j|
+    let mut scale = vec![0.0; n];
+    for j in 0..n {
+        let r = k.symbolic().row_idx_of_col_raw(j);
+        for (&i, &v) in r.iter().zip(k.val_of_col(j)) {
+            scale[i] += v.abs() * abs_c[j];
+        }
+    }
+    let mut worst = 0.0f64;
+    for (b, &inside) in rows.iter().enumerate() {
+        if !inside {
+            continue;
+        }
+        for comp in 0..dpn {
+            let i = b * dpn + comp;
+            if scale[i] > 0.0 {
+                worst = worst.max(kc[i].abs() / scale[i]);
+            }
+        }
+    }
+    worst
+}
+
+/// Patch-test residuals (membrane, bending) of a basis table on a flat identity-mapped mesh.
+pub fn patch_residuals(basis: &dyn Basis, table: &BasisTable) -> Result<(f64, f64)> {
+    let mesh = basis.mesh();
+    let n = mesh.num_nodes();
+    let inside = interior_nodes(mesh);
+    // Membrane: u = (0.3 + 0.7x − 0.2y, −0.1 + 0.4x + 0.9y).
+    let mat = PlaneStress::new(1.0, 0.3)?;
+    let mt = MappedTable::new(table, &Identity)?;
+    let km = membrane::stiffness(table, &mt, n, mat)?;
+    let cx = basis.quasi_interpolate(&|p: &Vec2| (0.3 + 0.7 * p.x - 0.2 * p.y, [0.7, -0.2], [0.0; 3]));
+    let cy = basis.quasi_interpolate(&|p: &Vec2| (-0.1 + 0.4 * p.x + 0.9 * p.y, [0.4, 0.9], [0.0; 3]));
+    let c: Vec<f64> = (0..2 * n).map(|i| if i % 2 == 0 { cx[i / 2] } else { cy[i / 2] }).collect();
+    let rm = row_residual(km.matrix(), &c, &inside, 2);
+    // Bending: w = x² + 0.5 xy + 2 y² − x + 0.2.
+    let kb = kirchhoff::bending_matrix(table, n, 1.0, 0.3)?;
+    let cw = basis.quasi_interpolate(&|p: &Vec2| {
+        (p.x * p.x + 0.5 * p.x * p.y + 2.0 * p.y * p.y - p.x + 0.2, [2.0 * p.x + 0.5 * p.y - 1.0, 0.5 * p.x + 4.0 * p.y], [2.0, 0.5, 4.0])
+    });
+    let rb = row_residual(kb.matrix(), &cw, &inside, 1);
+    Ok((rm, rb))
+}
+
+/// Free-plate spectrum: eigenvalues of K φ = λ M φ with K the bending form (ν = 0) and M the
+/// Gram matrix, no boundary conditions. Returns (count below 1, λ₄).
+/// `mass_table` integrates the Gram matrix (degree-4 integrand on cells) so that only the
+/// stiffness quadrature is under test.
+pub fn free_plate_modes(basis: &dyn Basis, table: &BasisTable, mass_table: &BasisTable) -> Result<(usize, f64)> {
+    let n = basis.num_functions();
+    let k = kirchhoff::bending_matrix(table, n, 1.0, 0.0)?;
+    let m = kirchhoff::mass_matrix(mass_table, n)?;
+    let kd = sparse_to_dense(k.matrix());
+    let md = sparse_to_dense(m.matrix());
+    let ev = generalized_eigenvalues_dense(&kd, &md)?;
+    Ok((ev.iter().filter(|&&l| l < 1.0).count(), ev.get(3).copied().unwrap_or(f64::NAN)))
+}
+
+fn properties(cfg: &Config, n: usize) -> PropertyRow {
+    let mut row = PropertyRow {
+        basis: cfg.basis,
+        offset: cfg.offset,
+        quadrature: cfg.quadrature.to_string(),
+        n,
+        dofs: 0,
+        pu_error: f64::NAN,
+        pu_grad_error: f64::NAN,
+        pu_hess_error: f64::NAN,
+        cond_max: None,
+        cond_median: None,
+        slope_jump: f64::NAN,
+        patch_membrane: f64::NAN,
+        patch_bending: f64::NAN,
+        zero_modes: None,
+        lambda4: None,
+        points_per_element: f64::NAN,
+        support_mean: f64::NAN,
+        support_max: 0,
+        ns_per_point: f64::NAN,
+        error: None,
+    };
+    let run = |row: &mut PropertyRow| -> Result<()> {
+        let mesh = unit_square(n)?;
+        row.dofs = mesh.num_nodes();
+        let built = Built::new(cfg, mesh)?;
+        let b = built.basis();
+        let (e0, e1, e2) = partition_of_unity_error(b)?;
+        row.pu_error = e0;
+        row.pu_grad_error = e1;
+        row.pu_hess_error = e2;
+        let eps = if b.evaluable_on_edges() { 1e-6 } else { 1e-3 };
+        row.slope_jump = slope_jump(b, eps)?;
+        let t0 = Instant::now();
+        let table = built.table(&cfg.quadrature)?;
+        row.ns_per_point = t0.elapsed().as_secs_f64() * 1e9 / table.num_points() as f64;
+        if built.rk().is_some() {
+            row.cond_max = Some(table.max_cond);
+            row.cond_median = Some(table.median_cond);
+        }
+        row.points_per_element = table.num_points() as f64 / table.num_elements() as f64;
+        row.support_mean = table.mean_support();
+        row.support_max = table.max_support();
+        let (pm, pb) = patch_residuals(b, &table)?;
+        row.patch_membrane = pm;
+        row.patch_bending = pb;
+        // Free plate on a coarser mesh (dense eigenvalues).
+        let nf = n.min(4);
+        let built_f = Built::new(cfg, unit_square(nf)?)?;
+        let tf = built_f.table(&cfg.quadrature)?;
+        let mass_rule: Rule = if built_f.basis().evaluable_on_edges() { "cells-deg4" } else { "sub8-deg5" }.parse()?;
+        let tm = built_f.table(&mass_rule)?;
+        let (z, l4) = free_plate_modes(built_f.basis(), &tf, &tm)?;
+        row.zero_modes = Some(z);
+        row.lambda4 = Some(l4);
+        Ok(())
+    };
+    if let Err(e) = run(&mut row) {
+        row.error = Some(e.to_string());
+    }
+    row
+}
+
+
+/// Runs one problem on one mesh.
+pub fn solve_problem(cfg: &Config, problem: &'static str, n: usize) -> ProblemRow {
+    let t0 = Instant::now();
+    let mut row = ProblemRow {
+        basis: cfg.basis,
+        offset: cfg.offset,
+        quadrature: cfg.quadrature.to_string(),
+        problem: problem.to_string(),
+        n,
+        dofs: 0,
+        h: 0.0,
+        error: None,
+        rate: None,
+        value: None,
+        reference: 0.0,
+        seconds: 0.0,
+        failure: None,
+    };
+    let run = |row: &mut ProblemRow| -> Result<()> {
+        match problem {
+            "ss-plate" | "clamped-plate" => {
+                let mesh = unit_square(n)?;
+                row.dofs = mesh.num_nodes();
+                row.h = mesh.max_edge_length();
+                let built = Built::new(cfg, mesh)?;
+                let b = built.basis();
+                let table = built.table(&cfg.quadrature)?;
+                let support = if problem == "ss-plate" { Support::SimplySupported } else { Support::Clamped };
+                let supports: Vec<(u32, Support)> = (0..4).map(|t| (t, support)).collect();
+                let method = if cfg.basis == BasisKind::Dms { BcMethod::Trace } else { BcMethod::Nodal };
+                let (c, _) = kirchhoff::solve(b, &table, 1.0, 0.3, &supports, method, &|_| 1.0).map_err(|e| match e {
+                    Error::Linalg(m) if cfg.basis == BasisKind::Bezier => Error::Linalg(format!(
+                        "{m} (a C⁰ basis has no bending stiffness for piecewise-linear modes)"
+                    )),
+                    e => e,
+                })?;
+                let w = evaluate(b, &c, &Vec2::new(0.5, 0.5))?.0;
+                let reference = if problem == "ss-plate" {
+                    navier_uniform(&Vec2::new(0.5, 0.5), 1.0, 1.0, 1.0)
+                } else {
+                    CLAMPED_SQUARE_CENTRE
+                };
+                row.reference = reference;
+                row.value = Some(w);
+                row.error = Some(((w - reference) / reference).abs());
+            }
+            "plate-hole" => {
+                let (mesh, map) = plate_with_hole_structured(n, 0.5, 2.0)?;
+                row.dofs = 2 * mesh.num_nodes();
+                row.h = mesh.max_edge_length();
+                let built = Built::new(cfg, mesh)?;
+                let b = built.basis();
+                let table = built.table(&cfg.quadrature)?;
+                let fine_rule: Rule = if b.evaluable_on_edges() { "cells-deg6" } else { "sub8-deg6" }.parse()?;
+                let fine = if b.evaluable_on_edges() && cfg.basis == BasisKind::Bezier {
+                    built.table(&"sub4-deg8".parse()?)?
+                } else {
+                    built.table(&fine_rule)?
+                };
+                let r = membrane::plate_with_hole(b, &table, &fine, &map, &Kirsch::paper(), cfg.basis != BasisKind::Dms)?;
+                row.value = Some(r.l2_stress_error);
+                row.error = Some(r.l2_stress_error_rel);
+            }
+            other => return Err(Error::Input(format!("unknown study problem '{other}'"))),
+        }
+        Ok(())
+    };
+    if let Err(e) = run(&mut row) {
+        row.failure = Some(e.to_string());
+    }
+    row.seconds = t0.elapsed().as_secs_f64();
+    row
+}
+
+/// All configurations of the property sweep.
+pub fn sweep_configs(opts: &StudyOptions) -> Vec<Config> {
+    let mut v = Vec::new();
+    for basis in [BasisKind::Rkdms, BasisKind::Dms] {
+        for &offset in &opts.offsets {
+            for rule in &opts.rules {
+                v.push(Config { basis, offset, quadrature: *rule });
+            }
+        }
+    }
+    for rule in &opts.rules {
+        v.push(Config { basis: BasisKind::Bezier, offset: 0.0, quadrature: *rule });
+    }
+    v
+}
+
+pub const PROBLEMS: [&str; 3] = ["ss-plate", "clamped-plate", "plate-hole"];
+
+/// Runs the study; `progress` is called with a line per finished item.
+pub fn run(opts: &StudyOptions, progress: &mut dyn FnMut(&str)) -> StudyReport {
+    let mut properties = Vec::new();
+    for cfg in sweep_configs(opts) {
+        let r = properties_row(&cfg, opts.property_n);
+        progress(&format!(
+            "properties {:<28} PU {:.1e} jump {:.1e} patch {:.1e}/{:.1e} zero modes {:?}{}",
+            cfg.label(),
+            r.pu_error,
+            r.slope_jump,
+            r.patch_membrane,
+            r.patch_bending,
+            r.zero_modes,
+            r.error.as_deref().map(|e| format!(" FAILED: {e}")).unwrap_or_default()
+        ));
+        properties.push(r);
+    }
+    let mut rows = Vec::new();
+    // Sensitivity over offsets and rules on one mesh, then convergence for selected configs.
+    let nmid = opts.problem_ns[opts.problem_ns.len() / 2];
+    let mut configs: Vec<(Config, Vec<usize>)> = sweep_configs(opts)
+        .into_iter()
+        .filter(|c| !opts.convergence_configs.iter().any(|d| same(c, d)))
+        .map(|c| (c, vec![nmid]))
+        .collect();
+    configs.extend(opts.convergence_configs.iter().map(|c| (c.clone(), opts.problem_ns.clone())));
+    for (cfg, ns) in &configs {
+        for problem in PROBLEMS {
+            let mut prev: Option<(f64, f64)> = None;
+            for &n in ns {
+                let mut r = solve_problem(cfg, problem, n);
+                if let (Some(e), Some((ep, hp))) = (r.error, prev) {
+                    r.rate = Some((ep / e).ln() / (hp / r.h).ln());
+                }
+                prev = r.error.map(|e| (e, r.h));
+                progress(&format!(
+                    "{:<13} {:<28} n={:<3} dofs={:<6} error={} rate={} {:.2}s{}",
+                    problem,
+                    cfg.label(),
+                    n,
+                    r.dofs,
+                    r.error.map(|e| format!("{e:.3e}")).unwrap_or("-".into()),
+                    r.rate.map(|e| format!("{e:.2}")).unwrap_or("-".into()),
+                    r.seconds,
+                    r.failure.as_deref().map(|e| format!(" FAILED: {e}")).unwrap_or_default()
+                ));
+                rows.push(r);
+            }
+        }
+    }
+    // Order rows by basis (default last), then configuration, problem, mesh.
+    let default = choose_default(&rows, opts);
+    StudyReport { properties, rows, default }
+}
+
+fn properties_row(cfg: &Config, n: usize) -> PropertyRow {
+    properties(cfg, n)
+}
+
+fn same(a: &Config, b: &Config) -> bool {
+    a.basis == b.basis && (a.offset - b.offset).abs() < 1e-12 && a.quadrature == b.quadrature
+}
+
+/// The default: among the convergence configurations that solved every problem on the finest
+/// mesh, the smallest geometric mean of the three relative errors; ties within 5 % go to the
+/// cheaper one.
+pub fn choose_default(rows: &[ProblemRow], opts: &StudyOptions) -> DefaultChoice {
+    let nmax = *opts.problem_ns.iter().max().unwrap();
+    let mut best: Option<(f64, f64, &Config)> = None;
+    for cfg in &opts.convergence_configs {
+        let finest: Vec<&ProblemRow> = rows
+            .iter()
+            .filter(|r| r.n == nmax && r.basis == cfg.basis && (r.offset - cfg.offset).abs() < 1e-12 && r.quadrature == cfg.quadrature.to_string())
+            .collect();
+        if finest.len() != PROBLEMS.len() || finest.iter().any(|r| r.error.is_none()) {
+            continue;
+        }
+        let gm = (finest.iter().map(|r| r.error.unwrap().max(1e-300).ln()).sum::<f64>() / finest.len() as f64).exp();
+        let secs: f64 = finest.iter().map(|r| r.seconds).sum();
+        let better = match best {
+            None => true,
+            Some((g, s, _)) => gm < 0.95 * g || (gm < 1.05 * g && secs < s),
+        };
+        if better {
+            best = Some((gm, secs, cfg));
+        }
+    }
+    match best {
+        Some((gm, secs, cfg)) => DefaultChoice {
+            basis: cfg.basis,
+            offset: cfg.offset,
+            quadrature: cfg.quadrature.to_string(),
+            reason: format!(
+                "smallest geometric mean of the relative errors of ss-plate, clamped-plate and plate-hole on the finest mesh (n = {nmax}): {gm:.3e}, {secs:.2} s for the three solves"
+            ),
+        },
+        None => DefaultChoice {
+            basis: BasisKind::Dms,
+            offset: 0.4,
+            quadrature: "cells-deg2".into(),
+            reason: "no configuration solved every problem; library default kept".into(),
+        },
+    }
+}
+
+/// Writes `basis.json` and `basis.md` (tables) into `dir`.
+pub fn write_report(report: &StudyReport, dir: &std::path::Path) -> Result<()> {
+    let io = |p: &std::path::Path, e: std::io::Error| Error::Io { path: p.display().to_string(), msg: e.to_string() };
+    std::fs::create_dir_all(dir).map_err(|e| io(dir, e))?;
+    let jp = dir.join("basis.json");
+    let json = serde_json::to_string_pretty(report).map_err(|e| Error::Io { path: jp.display().to_string(), msg: e.to_string() })?;
+    std::fs::write(&jp, json).map_err(|e| io(&jp, e))?;
+    let mp = dir.join("basis.md");
+    std::fs::write(&mp, markdown(report)).map_err(|e| io(&mp, e))?;
+    Ok(())
+}
+
+fn fmt_opt(x: Option<f64>, prec: usize) -> String {
+    match x {
+        Some(v) if v.is_finite() => format!("{v:.prec$e}"),
+        _ => "–".into(),
+    }
+}
+
+/// Markdown tables of a report.
+pub fn markdown(report: &StudyReport) -> String {
+    let mut s = String::new();
+    s.push_str("# Basis study (`rkdms study basis`)\n\n");
+    s.push_str(&format!(
+        "**Default:** {} ρ = {} with `{}` quadrature — {}\n\n",
+        report.default.basis.name(),
+        report.default.offset,
+        report.default.quadrature,
+        report.default.reason
+    ));
+    s.push_str("## Properties (unit square)\n\n");
+    s.push_str("| basis | ρ | rule | pts/el | PU | h·ΣN' | h²·ΣN'' | cond(D) max | slope jump | patch membrane | patch bending | free-plate λ<1 | λ₄ | support | ns/pt |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
+    for r in &report.properties {
+        if let Some(e) = &r.error {
+            s.push_str(&format!("| {} | {} | {} | failed: {} |||||||||||||\n", r.basis.name(), r.offset, r.quadrature, e.replace('|', "/")));
+            continue;
+        }
+        s.push_str(&format!(
+            "| {} | {} | {} | {:.0} | {:.1e} | {:.1e} | {:.1e} | {} | {:.2e} | {:.1e} | {:.1e} | {} | {} | {:.2} (max {}) | {:.0} |\n",
+            r.basis.name(),
+            r.offset,
+            r.quadrature,
+            r.points_per_element,
+            r.pu_error,
+            r.pu_grad_error,
+            r.pu_hess_error,
+            fmt_opt(r.cond_max, 1),
+            r.slope_jump,
+            r.patch_membrane,
+            r.patch_bending,
+            r.zero_modes.map(|z| z.to_string()).unwrap_or("–".into()),
+            r.lambda4.map(|l| format!("{l:.4}")).unwrap_or("–".into()),
+            r.support_mean,
+            r.support_max,
+            r.ns_per_point
+        ));
+    }
+    for problem in PROBLEMS {
+        s.push_str(&format!("\n## {problem}\n\n| basis | ρ | rule | n | dofs | relative error | rate | seconds |\n|---|---|---|---|---|---|---|---|\n"));
+        for r in report.rows.iter().filter(|r| r.problem == problem) {
+            s.push_str(&format!(
+                "| {} | {} | {} | {} | {} | {} | {} | {:.2} |\n",
+                r.basis.name(),
+                r.offset,
+                r.quadrature,
+                r.n,
+                r.dofs,
+                match (&r.failure, r.error) {
+                    (Some(f), _) => format!("failed: {}", f.replace('|', "/")),
+                    (None, e) => fmt_opt(e, 3),
+                },
+                r.rate.map(|x| format!("{x:.2}")).unwrap_or("–".into()),
+                r.seconds
+            ));
+        }
+    }
+    s
+}

@@ -1,0 +1,2 @@
+//! Studies that choose defaults from measurements (`rkdms study ...`).
+pub mod basis;
