@@ -17,6 +17,27 @@ enum Command {
         #[command(subcommand)]
         what: Study,
     },
+    /// Benchmarks that print times and ratios.
+    Bench {
+        #[command(subcommand)]
+        what: Bench,
+    },
+}
+
+#[derive(Subcommand)]
+enum Bench {
+    /// Cost of basis evaluation per quadrature point and per element.
+    Basis {
+        /// Mesh size n of the n × n × 2 unit square.
+        #[arg(long, default_value_t = 16)]
+        n: usize,
+        /// Repetitions (the best time is reported).
+        #[arg(long, default_value_t = 3)]
+        reps: usize,
+        /// Print one JSON array on stdout.
+        #[arg(long)]
+        json: bool,
+    },
 }
 
 #[derive(Subcommand)]
@@ -39,6 +60,7 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Study { what: Study::Basis { json, quick, out } } => study_basis(json, quick, &out),
+        Command::Bench { what: Bench::Basis { n, reps, json } } => bench_basis(n, reps, json),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -60,5 +82,18 @@ fn study_basis(json: bool, quick: bool, out: &std::path::Path) -> rkdms::Result<
         println!("{}", rkdms::study::basis::markdown(&report));
     }
     eprintln!("wrote {}", out.display());
+    Ok(())
+}
+
+fn bench_basis(n: usize, reps: usize, json: bool) -> rkdms::Result<()> {
+    if n == 0 || reps == 0 {
+        return Err(rkdms::Error::Input(format!("--n ({n}) and --reps ({reps}) must be positive")));
+    }
+    let rows = rkdms::study::bench::run(n, reps, &mut |line| {
+        if json { eprintln!("{line}") } else { println!("{line}") }
+    })?;
+    if json {
+        println!("{}", serde_json::to_string(&rows).expect("rows serialize"));
+    }
     Ok(())
 }

@@ -34,10 +34,17 @@ pub struct BasisTable {
     pub median_cond: f64,
 }
 
+/// The table rows of one element, built in parallel and concatenated in element order.
+#[derive(Default)]
 struct ElemData {
     qps: Vec<QuadPoint>,
     nodes: Vec<u32>,
-    per_qp: Vec<BasisPoint>,
+    /// Function entries of point k: `fn_end[k-1]..fn_end[k]`.
+    fn_end: Vec<u32>,
+    node: Vec<u32>,
+    value: Vec<f64>,
+    grad: Vec<[f64; 2]>,
+    hess: Vec<[f64; 3]>,
     conds: Vec<f64>,
 }
 
@@ -48,44 +55,43 @@ impl BasisTable {
         let mesh = basis.mesh();
         let data: Vec<Result<ElemData>> = (0..mesh.num_triangles())
             .into_par_iter()
-            .map(|t| {
+            .map_init(BasisPoint::default, |bp, t| {
                 let tri = mesh.triangle_points(t);
                 let segs = if matches!(rule, Rule::Cells { .. }) { basis.break_segments(t) } else { Vec::new() };
-                let mut qps = Vec::new();
-                points(rule, &tri, &segs, &mut qps)?;
-                let mut per_qp = Vec::with_capacity(qps.len());
-                let mut conds = Vec::new();
-                let mut nodes = Vec::new();
-                for q in &qps {
-                    let mut bp = BasisPoint::default();
+                let mut d = ElemData::default();
+                points(rule, &tri, &segs, &mut d.qps)?;
+                for q in &d.qps {
                     match rk {
-                        Some(rk) => conds.push(rk.eval_with_cond(t, &q.p, &mut bp)?),
-                        None => basis.eval(t, &q.p, &mut bp)?,
+                        Some(rk) => d.conds.push(rk.eval_with_cond(t, &q.p, bp)?),
+                        None => basis.eval(t, &q.p, bp)?,
                     }
-                    nodes.extend_from_slice(&bp.nodes);
-                    per_qp.push(bp);
+                    d.node.extend_from_slice(&bp.nodes);
+                    d.value.extend_from_slice(&bp.value);
+                    d.grad.extend_from_slice(&bp.grad);
+                    d.hess.extend_from_slice(&bp.hess);
+                    d.fn_end.push(d.node.len() as u32);
                 }
-                nodes.sort_unstable();
-                nodes.dedup();
-                Ok(ElemData { qps, nodes, per_qp, conds })
+                d.nodes = d.node.clone();
+                d.nodes.sort_unstable();
+                d.nodes.dedup();
+                Ok(d)
             })
             .collect();
         let mut tab = BasisTable { elem_qp: vec![0], qp_fn: vec![0], max_cond: 1.0, median_cond: 1.0, ..Default::default() };
         let mut conds = Vec::new();
         for d in data {
             let d = d?;
-            for (q, bp) in d.qps.iter().zip(&d.per_qp) {
+            let base = tab.node.len() as u32;
+            for q in &d.qps {
                 tab.qp_pos.push(q.p);
                 tab.qp_w.push(q.w);
-                for i in 0..bp.len() {
-                    tab.node.push(bp.nodes[i]);
-                    tab.local.push(d.nodes.binary_search(&bp.nodes[i]).unwrap() as u16);
-                    tab.value.push(bp.value[i]);
-                    tab.grad.push(bp.grad[i]);
-                    tab.hess.push(bp.hess[i]);
-                }
-                tab.qp_fn.push(tab.node.len() as u32);
             }
+            tab.qp_fn.extend(d.fn_end.iter().map(|e| base + e));
+            tab.local.extend(d.node.iter().map(|n| d.nodes.binary_search(n).unwrap() as u16));
+            tab.node.extend_from_slice(&d.node);
+            tab.value.extend_from_slice(&d.value);
+            tab.grad.extend_from_slice(&d.grad);
+            tab.hess.extend_from_slice(&d.hess);
             conds.extend(d.conds);
             tab.elem_nodes.push(d.nodes);
             tab.elem_qp.push(tab.qp_pos.len() as u32);

@@ -1,2 +1,3 @@
 //! Studies that choose defaults from measurements (`rkdms study ...`).
 pub mod basis;
+pub mod bench;
