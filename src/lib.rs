@@ -16,6 +16,7 @@ pub mod error;
 pub mod geom;
 pub mod linalg;
 pub mod plate;
+pub mod plot;
 pub mod mesh;
 pub mod quadrature;
 
