@@ -15,9 +15,9 @@ pub mod constraints;
 pub mod error;
 pub mod geom;
 pub mod linalg;
+pub mod mesh;
 pub mod plate;
 pub mod plot;
-pub mod mesh;
 pub mod quadrature;
 pub mod study;
 

@@ -4,7 +4,11 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 #[derive(Parser)]
-#[command(name = "rkdms", version, about = "Kirchhoff-Love shells on DMS / RKDMS splines")]
+#[command(
+    name = "rkdms",
+    version,
+    about = "Kirchhoff-Love shells on DMS / RKDMS splines"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -53,14 +57,27 @@ enum Study {
         /// Output directory for basis.json, basis.md and the charts.
         #[arg(long, default_value = "out/study")]
         out: PathBuf,
+        /// Redraw the tables and charts from a saved basis.json instead of running the study.
+        #[arg(long)]
+        from: Option<PathBuf>,
     },
 }
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
-        Command::Study { what: Study::Basis { json, quick, out } } => study_basis(json, quick, &out),
-        Command::Bench { what: Bench::Basis { n, reps, json } } => bench_basis(n, reps, json),
+        Command::Study {
+            what:
+                Study::Basis {
+                    json,
+                    quick,
+                    out,
+                    from,
+                },
+        } => study_basis(json, quick, &out, from),
+        Command::Bench {
+            what: Bench::Basis { n, reps, json },
+        } => bench_basis(n, reps, json),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -71,13 +88,45 @@ fn main() -> ExitCode {
     }
 }
 
-fn study_basis(json: bool, quick: bool, out: &std::path::Path) -> rkdms::Result<()> {
-    use rkdms::study::basis::{StudyOptions, run, write_report};
-    let opts = if quick { StudyOptions::quick() } else { StudyOptions::full() };
-    let report = run(&opts, &mut |line| eprintln!("{line}"));
+fn study_basis(
+    json: bool,
+    quick: bool,
+    out: &std::path::Path,
+    from: Option<PathBuf>,
+) -> rkdms::Result<()> {
+    use rkdms::study::basis::{StudyOptions, StudyReport, run, write_charts, write_report};
+    let mut report: StudyReport = match from {
+        Some(path) => {
+            let text = std::fs::read_to_string(&path).map_err(|e| rkdms::Error::Io {
+                path: path.display().to_string(),
+                msg: e.to_string(),
+            })?;
+            serde_json::from_str(&text).map_err(|e| rkdms::Error::Io {
+                path: path.display().to_string(),
+                msg: format!("line {}, column {}: {e}", e.line(), e.column()),
+            })?
+        }
+        None => {
+            let opts = if quick {
+                StudyOptions::quick()
+            } else {
+                StudyOptions::full()
+            };
+            run(&opts, &mut |line| eprintln!("{line}"))
+        }
+    };
+    // The default is re-derived from the evidence, also for a saved report.
+    report.default = rkdms::study::basis::choose_default(&report.rows, &report.properties);
     write_report(&report, out)?;
+    match write_charts(&report, out) {
+        Ok(files) => eprintln!("{} charts written", files.len()),
+        Err(e) => eprintln!("warning: charts not written: {e}"),
+    }
     if json {
-        println!("{}", serde_json::to_string(&report).expect("report serializes"));
+        println!(
+            "{}",
+            serde_json::to_string(&report).expect("report serializes")
+        );
     } else {
         println!("{}", rkdms::study::basis::markdown(&report));
     }
@@ -87,10 +136,16 @@ fn study_basis(json: bool, quick: bool, out: &std::path::Path) -> rkdms::Result<
 
 fn bench_basis(n: usize, reps: usize, json: bool) -> rkdms::Result<()> {
     if n == 0 || reps == 0 {
-        return Err(rkdms::Error::Input(format!("--n ({n}) and --reps ({reps}) must be positive")));
+        return Err(rkdms::Error::Input(format!(
+            "--n ({n}) and --reps ({reps}) must be positive"
+        )));
     }
     let rows = rkdms::study::bench::run(n, reps, &mut |line| {
-        if json { eprintln!("{line}") } else { println!("{line}") }
+        if json {
+            eprintln!("{line}")
+        } else {
+            println!("{line}")
+        }
     })?;
     if json {
         println!("{}", serde_json::to_string(&rows).expect("rows serialize"));

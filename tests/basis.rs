@@ -178,7 +178,7 @@ fn dms_reproduces_quadratics_with_blossom_coefficients() {
 fn rkdms_reproduces_quadratics_with_nodal_values() {
     let mut rng = Rng(6);
     for (name, mesh) in meshes() {
-        let rk = Rk::new(Dms::new(mesh.clone(), &KnotParams::default()).unwrap());
+        let rk = Rk::new(Dms::new(mesh.clone(), &KnotParams::paper()).unwrap());
         let (e0, e1, e2) = check_reproduction(&rk, &mut rng, 0.05);
         // Tolerances scaled by cond(D) ≈ 1e4 (dms.md §3.2).
         assert!(
@@ -246,7 +246,7 @@ fn max_slope_jump(basis: &dyn Basis, c: &[f64], eps: f64, rng: &mut Rng) -> f64 
 fn dms_is_c1_across_mesh_edges_and_rkdms_is_not() {
     let mesh = perturbed_square(4, 0.2, 3);
     let mut rng = Rng(2);
-    let dms = Dms::new(mesh.clone(), &KnotParams::default()).unwrap();
+    let dms = Dms::new(mesh.clone(), &KnotParams::paper()).unwrap();
     // Each basis function on its own: use random coefficients (all functions at once).
     let c: Vec<f64> = (0..mesh.num_nodes()).map(|_| rng.next() - 0.5).collect();
     let j7 = max_slope_jump(&dms, &c, 1e-7, &mut Rng(4));
@@ -308,7 +308,7 @@ fn fd_check(basis: &dyn Basis, rng: &mut Rng, margin: f64) -> (f64, f64) {
 #[test]
 fn derivatives_match_finite_differences() {
     let mesh = perturbed_square(4, 0.2, 9);
-    let dms = Dms::new(mesh.clone(), &KnotParams::default()).unwrap();
+    let dms = Dms::new(mesh.clone(), &KnotParams::paper()).unwrap();
     let (g, h) = fd_check(&dms, &mut Rng(1), 0.0);
     assert!(g < 1e-7 && h < 1e-6, "DMS FD errors {g:e} {h:e}");
     let rk = Rk::new(dms);

@@ -8,10 +8,16 @@ use rkdms::mesh::generate::{Diagonal, rectangle};
 use rkdms::plate::exact::{CLAMPED_SQUARE_CENTRE, navier_uniform};
 use rkdms::plate::kirchhoff::{BcMethod, Support, solve};
 use rkdms::quadrature::Rule;
-use rkdms::study::basis::{BasisKind, Built, Config, free_plate_modes, patch_residuals, solve_problem};
+use rkdms::study::basis::{
+    BasisKind, Built, Config, free_plate_modes, patch_residuals, solve_problem,
+};
 
 fn cfg(basis: BasisKind, offset: f64, rule: &str) -> Config {
-    Config { basis, offset, quadrature: rule.parse().unwrap() }
+    Config {
+        basis,
+        offset,
+        quadrature: rule.parse().unwrap(),
+    }
 }
 
 fn rate(e1: f64, e2: f64) -> f64 {
@@ -26,7 +32,11 @@ fn dms_plates_converge_at_second_order() {
         let r16 = solve_problem(&c, problem, 16);
         let (e8, e16) = (r8.error.unwrap(), r16.error.unwrap());
         assert!(e16 < 0.05, "{problem}: error {e16} on 16x16x2");
-        assert!(rate(e8, e16) > 1.8, "{problem}: rate {} ({e8} -> {e16})", rate(e8, e16));
+        assert!(
+            rate(e8, e16) > 1.8,
+            "{problem}: rate {} ({e8} -> {e16})",
+            rate(e8, e16)
+        );
     }
 }
 
@@ -39,11 +49,23 @@ fn navier_reference_matches_timoshenko() {
 #[test]
 fn clamped_conditions_hold_along_the_whole_edge() {
     let mesh = rectangle(6, 6, 0.0, 0.0, 1.0, 1.0, Diagonal::Slash).unwrap();
-    let dms = Dms::new(mesh.clone(), &KnotParams { offset: 0.25, ..Default::default() }).unwrap();
-    let table = rkdms::basis::table::BasisTable::build(&dms, None, &"cells-deg2".parse::<Rule>().unwrap()).unwrap();
+    let dms = Dms::new(
+        mesh.clone(),
+        &KnotParams {
+            offset: 0.25,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let table =
+        rkdms::basis::table::BasisTable::build(&dms, None, &"cells-deg2".parse::<Rule>().unwrap())
+            .unwrap();
     let supports: Vec<(u32, Support)> = (0..4).map(|t| (t, Support::Clamped)).collect();
     let (c, stats) = solve(&dms, &table, 1.0, 0.3, &supports, BcMethod::Trace, &|_| 1.0).unwrap();
-    assert!(stats.constraint_rank < stats.constraint_rows, "redundant rows are expected and removed");
+    assert!(
+        stats.constraint_rank < stats.constraint_rows,
+        "redundant rows are expected and removed"
+    );
     let wc = evaluate(&dms, &c, &Vec2::new(0.5, 0.5)).unwrap().0;
     let mut worst = (0.0f64, 0.0f64);
     for k in 0..200 {
@@ -59,22 +81,40 @@ fn clamped_conditions_hold_along_the_whole_edge() {
             worst.1 = worst.1.max((g[0] * n.x + g[1] * n.y).abs());
         }
     }
-    assert!(worst.0 < 1e-12 * wc && worst.1 < 1e-11 * wc, "boundary residuals {worst:?} (w_c = {wc})");
+    assert!(
+        worst.0 < 1e-12 * wc && worst.1 < 1e-11 * wc,
+        "boundary residuals {worst:?} (w_c = {wc})"
+    );
     // A conforming C¹ discretisation is stiff on coarse meshes: 0 < w_c < exact.
-    assert!(wc > 0.3 * CLAMPED_SQUARE_CENTRE && wc < 1.02 * CLAMPED_SQUARE_CENTRE, "w_c = {wc}");
+    assert!(
+        wc > 0.3 * CLAMPED_SQUARE_CENTRE && wc < 1.02 * CLAMPED_SQUARE_CENTRE,
+        "w_c = {wc}"
+    );
 }
 
 #[test]
 fn fixing_boundary_coefficients_is_not_enough_for_dms() {
     // dms.md §7: interior DMS functions reach the boundary trace.
     let mesh = rectangle(6, 6, 0.0, 0.0, 1.0, 1.0, Diagonal::Slash).unwrap();
-    let dms = Dms::new(mesh, &KnotParams { offset: 0.25, ..Default::default() }).unwrap();
-    let table = rkdms::basis::table::BasisTable::build(&dms, None, &"cells-deg2".parse::<Rule>().unwrap()).unwrap();
+    let dms = Dms::new(
+        mesh,
+        &KnotParams {
+            offset: 0.25,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let table =
+        rkdms::basis::table::BasisTable::build(&dms, None, &"cells-deg2".parse::<Rule>().unwrap())
+            .unwrap();
     let supports: Vec<(u32, Support)> = (0..4).map(|t| (t, Support::SimplySupported)).collect();
     let (c, _) = solve(&dms, &table, 1.0, 0.3, &supports, BcMethod::Nodal, &|_| 1.0).unwrap();
     let wc = evaluate(&dms, &c, &Vec2::new(0.5, 0.5)).unwrap().0;
     let w_edge = evaluate(&dms, &c, &Vec2::new(0.5, 0.0)).unwrap().0;
-    assert!(w_edge.abs() > 1e-3 * wc, "nodal BC unexpectedly exact: w(edge) = {w_edge}, w_c = {wc}");
+    assert!(
+        w_edge.abs() > 1e-3 * wc,
+        "nodal BC unexpectedly exact: w(edge) = {w_edge}, w_c = {wc}"
+    );
 }
 
 #[test]
@@ -87,7 +127,10 @@ fn patch_tests_pass_with_cell_integration_and_fail_with_the_paper_rule() {
         assert!(m < 1e-12 && b < 1e-12, "DMS ρ={offset} cells: {m:e} {b:e}");
         let t = built.table(&"paper".parse().unwrap()).unwrap();
         let (m, b) = patch_residuals(built.basis(), &t).unwrap();
-        assert!(m > 1e-5 && b > 1e-5, "DMS ρ={offset} paper rule passes unexpectedly: {m:e} {b:e}");
+        assert!(
+            m > 1e-5 && b > 1e-5,
+            "DMS ρ={offset} paper rule passes unexpectedly: {m:e} {b:e}"
+        );
     }
     // RKDMS is rational: no rule passes exactly, the paper rule least of all.
     let built = Built::new(&cfg(BasisKind::Rkdms, 0.08, "paper"), mesh).unwrap();
@@ -109,13 +152,19 @@ fn free_plate_has_exactly_three_rigid_modes_with_exact_integration() {
     let built = Built::new(&cfg(BasisKind::Bezier, 0.0, "gauss-deg4"), mesh.clone()).unwrap();
     let k = built.table(&"gauss-deg4".parse().unwrap()).unwrap();
     let (zero, _) = free_plate_modes(built.basis(), &k, &k).unwrap();
-    assert_eq!(zero, 25, "Bézier: one zero mode per vertex (P1 interpolants)");
+    assert_eq!(
+        zero, 25,
+        "Bézier: one zero mode per vertex (P1 interpolants)"
+    );
     // RKDMS with the paper's rule: spurious soft modes (dms.md §5).
     let built = Built::new(&cfg(BasisKind::Rkdms, 0.08, "paper"), mesh).unwrap();
     let k = built.table(&"paper".parse().unwrap()).unwrap();
     let m = built.table(&"sub8-deg5".parse().unwrap()).unwrap();
     let (zero, _) = free_plate_modes(built.basis(), &k, &m).unwrap();
-    assert!(zero > 3, "RKDMS with the paper rule has {zero} modes below 1");
+    assert!(
+        zero > 3,
+        "RKDMS with the paper rule has {zero} modes below 1"
+    );
 }
 
 #[test]
@@ -125,14 +174,24 @@ fn plate_with_hole_converges_for_dms_with_cells() {
     let r16 = solve_problem(&c, "plate-hole", 16);
     let (e8, e16) = (r8.error.unwrap(), r16.error.unwrap());
     // Measured: 2.9e-2 -> 9.1e-3 (rate 1.7), 1.8 from 16 to 32 (see docs/study/basis.md).
-    assert!(e16 < 1.2e-2 && rate(e8, e16) > 1.5, "plate-hole: {e8} -> {e16}");
+    assert!(
+        e16 < 1.2e-2 && rate(e8, e16) > 1.5,
+        "plate-hole: {e8} -> {e16}"
+    );
 }
 
 #[test]
 fn c0_bezier_plate_is_a_clear_error_not_a_panic() {
-    let r = solve_problem(&cfg(BasisKind::Bezier, 0.0, "gauss-deg4"), "clamped-plate", 4);
+    let r = solve_problem(
+        &cfg(BasisKind::Bezier, 0.0, "gauss-deg4"),
+        "clamped-plate",
+        4,
+    );
     let f = r.failure.expect("Bézier cannot solve the Kirchhoff plate");
-    assert!(f.contains("not positive definite") && f.contains("C⁰"), "{f}");
+    assert!(
+        f.contains("not positive definite") && f.contains("C⁰"),
+        "{f}"
+    );
 }
 
 #[test]
@@ -140,4 +199,27 @@ fn basis_names_are_reported() {
     let mesh = rectangle(2, 2, 0.0, 0.0, 1.0, 1.0, Diagonal::Slash).unwrap();
     let b = Built::new(&cfg(BasisKind::Rkdms, 0.08, "paper"), mesh).unwrap();
     assert_eq!(b.basis().name(), "rkdms");
+}
+
+/// The library defaults are the configuration the committed study chose from its evidence.
+#[test]
+fn library_defaults_match_the_committed_study() {
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/docs/study/basis.json"
+    ))
+    .unwrap();
+    let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    let d = &v["default"];
+    assert_eq!(d["basis"], "dms");
+    assert_eq!(d["offset"].as_f64().unwrap(), KnotParams::default().offset);
+    assert_eq!(
+        d["quadrature"].as_str().unwrap(),
+        Rule::default().to_string()
+    );
+    // And the study's own rule picks the same default from the saved rows.
+    let report: rkdms::study::basis::StudyReport = serde_json::from_str(&text).unwrap();
+    let again = rkdms::study::basis::choose_default(&report.rows, &report.properties);
+    assert_eq!(again.quadrature, Rule::default().to_string());
+    assert_eq!(again.offset, KnotParams::default().offset);
 }

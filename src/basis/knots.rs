@@ -52,16 +52,30 @@ pub struct KnotParams {
     pub collinear_tol: f64,
 }
 
+/// The default offset ρ = 0.4 was chosen by `rkdms study basis` (docs/study/basis.md): with exact
+/// cell integration plain DMS is most accurate at the largest offset of the 1–40 % range on every
+/// linear test problem (the slope-jump penalty of small offsets makes coarse meshes stiff).
+/// [`KnotParams::paper`] gives the paper's 8 %.
 impl Default for KnotParams {
     fn default() -> Self {
         KnotParams {
-            offset: 0.08,
+            offset: 0.4,
             second_ratio: 0.8,
             boundary: BoundaryRule::Out,
             interior_angles: [20.0, 110.0],
             search: true,
             sliver_guard: 0.6,
             collinear_tol: 1e-6,
+        }
+    }
+}
+
+impl KnotParams {
+    /// The paper's configuration: ρ = 8 % of the shortest side (Mihalík's knot-net rule).
+    pub fn paper() -> KnotParams {
+        KnotParams {
+            offset: 0.08,
+            ..Default::default()
         }
     }
 }

@@ -57,7 +57,11 @@ impl BasisTable {
             .into_par_iter()
             .map_init(BasisPoint::default, |bp, t| {
                 let tri = mesh.triangle_points(t);
-                let segs = if matches!(rule, Rule::Cells { .. }) { basis.break_segments(t) } else { Vec::new() };
+                let segs = if matches!(rule, Rule::Cells { .. }) {
+                    basis.break_segments(t)
+                } else {
+                    Vec::new()
+                };
                 let mut d = ElemData::default();
                 points(rule, &tri, &segs, &mut d.qps)?;
                 for q in &d.qps {
@@ -77,7 +81,13 @@ impl BasisTable {
                 Ok(d)
             })
             .collect();
-        let mut tab = BasisTable { elem_qp: vec![0], qp_fn: vec![0], max_cond: 1.0, median_cond: 1.0, ..Default::default() };
+        let mut tab = BasisTable {
+            elem_qp: vec![0],
+            qp_fn: vec![0],
+            max_cond: 1.0,
+            median_cond: 1.0,
+            ..Default::default()
+        };
         let mut conds = Vec::new();
         for d in data {
             let d = d?;
@@ -87,7 +97,11 @@ impl BasisTable {
                 tab.qp_w.push(q.w);
             }
             tab.qp_fn.extend(d.fn_end.iter().map(|e| base + e));
-            tab.local.extend(d.node.iter().map(|n| d.nodes.binary_search(n).unwrap() as u16));
+            tab.local.extend(
+                d.node
+                    .iter()
+                    .map(|n| d.nodes.binary_search(n).unwrap() as u16),
+            );
             tab.node.extend_from_slice(&d.node);
             tab.value.extend_from_slice(&d.value);
             tab.grad.extend_from_slice(&d.grad);
@@ -123,6 +137,9 @@ impl BasisTable {
         self.node.len() as f64 / self.qp_pos.len().max(1) as f64
     }
     pub fn max_support(&self) -> usize {
-        (0..self.num_points()).map(|q| self.functions_at(q).len()).max().unwrap_or(0)
+        (0..self.num_points())
+            .map(|q| self.functions_at(q).len())
+            .max()
+            .unwrap_or(0)
     }
 }

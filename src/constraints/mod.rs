@@ -39,7 +39,11 @@ impl EdgePoints {
     pub fn for_basis(basis: &dyn Basis) -> EdgePoints {
         EdgePoints {
             points_per_piece: 3,
-            inward_offset: if basis.evaluable_on_edges() { 0.0 } else { 1e-3 },
+            inward_offset: if basis.evaluable_on_edges() {
+                0.0
+            } else {
+                1e-3
+            },
         }
     }
 }
@@ -106,13 +110,27 @@ pub fn edge_pieces(basis: &dyn Basis, e: usize) -> Result<EdgePieces> {
     }
     s.sort_by(f64::total_cmp);
     s.dedup_by(|x, y| (*x - *y).abs() < 1e-12);
-    let hmin = (tri[1] - tri[0]).norm().min((tri[2] - tri[1]).norm()).min((tri[0] - tri[2]).norm());
-    Ok(EdgePieces { triangle: t, a, b, normal: n, breaks: s, hmin })
+    let hmin = (tri[1] - tri[0])
+        .norm()
+        .min((tri[2] - tri[1]).norm())
+        .min((tri[0] - tri[2]).norm());
+    Ok(EdgePieces {
+        triangle: t,
+        a,
+        b,
+        normal: n,
+        breaks: s,
+        hmin,
+    })
 }
 
 /// Points along boundary edge `e` at which constraint rows are placed (Gauss points of every
 /// piece, moved `inward_offset × h` inside), with the owning triangle and the outward normal.
-pub fn edge_sample_points(basis: &dyn Basis, e: usize, pts: &EdgePoints) -> Result<(usize, Vec2, Vec<Vec2>)> {
+pub fn edge_sample_points(
+    basis: &dyn Basis,
+    e: usize,
+    pts: &EdgePoints,
+) -> Result<(usize, Vec2, Vec<Vec2>)> {
     let ep = edge_pieces(basis, e)?;
     let gl = gauss_legendre_01(pts.points_per_piece);
     let mut out = Vec::new();
@@ -164,7 +182,13 @@ pub fn edge_rows(
 
 /// Rows fixing the coefficients of all nodes on edges with `tags` (the nodal method: exact only
 /// for interpolatory bases such as Bézier for values, approximate for RKDMS).
-pub fn nodal_rows(mesh: &Mesh, tags: &[u32], component: usize, ncomp: usize, value: &dyn Fn(&Vec2) -> f64) -> Vec<Row> {
+pub fn nodal_rows(
+    mesh: &Mesh,
+    tags: &[u32],
+    component: usize,
+    ncomp: usize,
+    value: &dyn Fn(&Vec2) -> f64,
+) -> Vec<Row> {
     let nv = mesh.num_vertices();
     let mut nodes = Vec::new();
     for e in mesh.boundary_edges() {
@@ -177,6 +201,11 @@ pub fn nodal_rows(mesh: &Mesh, tags: &[u32], component: usize, ncomp: usize, val
     nodes.dedup();
     nodes
         .into_iter()
-        .map(|a| (vec![(a * ncomp + component, 1.0)], value(&mesh.node_position(a))))
+        .map(|a| {
+            (
+                vec![(a * ncomp + component, 1.0)],
+                value(&mesh.node_position(a)),
+            )
+        })
         .collect()
 }

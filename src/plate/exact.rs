@@ -18,14 +18,24 @@ pub struct Kirsch {
 impl Kirsch {
     /// The paper's data (§5.1): a = 0.5, T = 10, E = 1e5, ν = 0.3.
     pub fn paper() -> Kirsch {
-        Kirsch { a: 0.5, t: 10.0, e: 1e5, nu: 0.3 }
+        Kirsch {
+            a: 0.5,
+            t: 10.0,
+            e: 1e5,
+            nu: 0.3,
+        }
     }
     /// (σ_xx, σ_yy, σ_xy) at x.
     pub fn stress(&self, x: &Vec2) -> [f64; 3] {
         let r = x.norm();
         let th = x.y.atan2(x.x);
         let (a2, a4) = ((self.a / r).powi(2), (self.a / r).powi(4));
-        let (c2, c4, s2, s4) = ((2.0 * th).cos(), (4.0 * th).cos(), (2.0 * th).sin(), (4.0 * th).sin());
+        let (c2, c4, s2, s4) = (
+            (2.0 * th).cos(),
+            (4.0 * th).cos(),
+            (2.0 * th).sin(),
+            (4.0 * th).sin(),
+        );
         let t = self.t;
         [
             t * (1.0 - a2 * (1.5 * c2 + c4) + 1.5 * a4 * c4),
@@ -54,9 +64,11 @@ impl Kirsch {
         let a = self.a;
         let f = self.t * a / (8.0 * mu);
         [
-            f * ((r / a) * (k + 1.0) * th.cos() + 2.0 * (a / r) * ((1.0 + k) * th.cos() + (3.0 * th).cos())
+            f * ((r / a) * (k + 1.0) * th.cos()
+                + 2.0 * (a / r) * ((1.0 + k) * th.cos() + (3.0 * th).cos())
                 - 2.0 * (a / r).powi(3) * (3.0 * th).cos()),
-            f * ((r / a) * (k - 3.0) * th.sin() + 2.0 * (a / r) * ((1.0 - k) * th.sin() + (3.0 * th).sin())
+            f * ((r / a) * (k - 3.0) * th.sin()
+                + 2.0 * (a / r) * ((1.0 - k) * th.sin() + (3.0 * th).sin())
                 - 2.0 * (a / r).powi(3) * (3.0 * th).sin()),
         ]
     }
@@ -99,7 +111,11 @@ mod tests {
                 let srr_c = sxx * c * c + syy * s * s + 2.0 * sxy * s * c;
                 let stt_c = sxx * s * s + syy * c * c - 2.0 * sxy * s * c;
                 let srt_c = (syy - sxx) * s * c + sxy * (c * c - s * s);
-                assert!((srr - srr_c).abs() < 1e-12 && (stt - stt_c).abs() < 1e-12 && (srt - srt_c).abs() < 1e-12);
+                assert!(
+                    (srr - srr_c).abs() < 1e-12
+                        && (stt - stt_c).abs() < 1e-12
+                        && (srt - srt_c).abs() < 1e-12
+                );
                 if r == 0.5 {
                     assert!(srr.abs() < 1e-12 && srt.abs() < 1e-12);
                 }
@@ -124,7 +140,11 @@ mod tests {
         let uy = du(Vec2::new(0.0, h));
         let (exx, eyy, gxy) = (ux[0], uy[1], ux[1] + uy[0]);
         let c = k.e / (1.0 - k.nu * k.nu);
-        let s = [c * (exx + k.nu * eyy), c * (eyy + k.nu * exx), c * 0.5 * (1.0 - k.nu) * gxy];
+        let s = [
+            c * (exx + k.nu * eyy),
+            c * (eyy + k.nu * exx),
+            c * 0.5 * (1.0 - k.nu) * gxy,
+        ];
         let ex = k.stress(&x);
         for i in 0..3 {
             assert!((s[i] - ex[i]).abs() < 1e-5 * 10.0, "{s:?} vs {ex:?}");

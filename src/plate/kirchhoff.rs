@@ -50,19 +50,45 @@ pub fn mass_matrix(table: &BasisTable, num_nodes: usize) -> Result<Assembler> {
 }
 
 /// Constraint rows for the given supports (tags by id).
-pub fn support_rows(basis: &dyn Basis, supports: &[(u32, Support)], method: BcMethod) -> Result<Vec<Row>> {
+pub fn support_rows(
+    basis: &dyn Basis,
+    supports: &[(u32, Support)],
+    method: BcMethod,
+) -> Result<Vec<Row>> {
     let pts = EdgePoints::for_basis(basis);
     let mut rows = Vec::new();
     let zero = |_: &Vec2| 0.0;
-    let fixed: Vec<u32> =
-        supports.iter().filter(|(_, s)| *s != Support::Free).map(|(t, _)| *t).collect();
-    let clamped: Vec<u32> =
-        supports.iter().filter(|(_, s)| *s == Support::Clamped).map(|(t, _)| *t).collect();
+    let fixed: Vec<u32> = supports
+        .iter()
+        .filter(|(_, s)| *s != Support::Free)
+        .map(|(t, _)| *t)
+        .collect();
+    let clamped: Vec<u32> = supports
+        .iter()
+        .filter(|(_, s)| *s == Support::Clamped)
+        .map(|(t, _)| *t)
+        .collect();
     match method {
-        BcMethod::Trace => rows.extend(edge_rows(basis, &fixed, EdgeQuantity::Value, 0, 1, &zero, &pts)?),
+        BcMethod::Trace => rows.extend(edge_rows(
+            basis,
+            &fixed,
+            EdgeQuantity::Value,
+            0,
+            1,
+            &zero,
+            &pts,
+        )?),
         BcMethod::Nodal => rows.extend(nodal_rows(basis.mesh(), &fixed, 0, 1, &zero)),
     }
-    rows.extend(edge_rows(basis, &clamped, EdgeQuantity::NormalSlope, 0, 1, &zero, &pts)?);
+    rows.extend(edge_rows(
+        basis,
+        &clamped,
+        EdgeQuantity::NormalSlope,
+        0,
+        1,
+        &zero,
+        &pts,
+    )?);
     Ok(rows)
 }
 
@@ -77,10 +103,14 @@ pub fn solve(
     q: &dyn Fn(&Vec2) -> f64,
 ) -> Result<(Vec<f64>, SolveStats)> {
     if !(d > 0.0 && d.is_finite()) {
-        return Err(Error::Input(format!("plate rigidity D = {d} must be positive")));
+        return Err(Error::Input(format!(
+            "plate rigidity D = {d} must be positive"
+        )));
     }
     if !(nu > -1.0 && nu < 0.5) {
-        return Err(Error::Input(format!("Poisson ratio ν = {nu} must lie in (-1, 0.5)")));
+        return Err(Error::Input(format!(
+            "Poisson ratio ν = {nu} must lie in (-1, 0.5)"
+        )));
     }
     let n = basis.num_functions();
     let k = bending_matrix(table, n, d, nu)?;

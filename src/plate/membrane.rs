@@ -78,10 +78,14 @@ pub struct PlaneStress {
 impl PlaneStress {
     pub fn new(e: f64, nu: f64) -> Result<PlaneStress> {
         if !(e > 0.0 && e.is_finite()) {
-            return Err(Error::Input(format!("Young's modulus E = {e} must be positive")));
+            return Err(Error::Input(format!(
+                "Young's modulus E = {e} must be positive"
+            )));
         }
         if !(nu > -1.0 && nu < 0.5) {
-            return Err(Error::Input(format!("Poisson ratio ν = {nu} must lie in (-1, 0.5)")));
+            return Err(Error::Input(format!(
+                "Poisson ratio ν = {nu} must lie in (-1, 0.5)"
+            )));
         }
         Ok(PlaneStress { e, nu })
     }
@@ -89,12 +93,21 @@ impl PlaneStress {
     pub fn stress(&self, du: [f64; 4]) -> [f64; 3] {
         let c = self.e / (1.0 - self.nu * self.nu);
         let (exx, eyy, gxy) = (du[0], du[3], du[1] + du[2]);
-        [c * (exx + self.nu * eyy), c * (eyy + self.nu * exx), c * 0.5 * (1.0 - self.nu) * gxy]
+        [
+            c * (exx + self.nu * eyy),
+            c * (eyy + self.nu * exx),
+            c * 0.5 * (1.0 - self.nu) * gxy,
+        ]
     }
 }
 
 /// Stiffness matrix of a plane-stress membrane (2 DOFs per node: u_x, u_y).
-pub fn stiffness(table: &BasisTable, mt: &MappedTable, num_nodes: usize, mat: PlaneStress) -> Result<crate::linalg::Assembler> {
+pub fn stiffness(
+    table: &BasisTable,
+    mt: &MappedTable,
+    num_nodes: usize,
+    mat: PlaneStress,
+) -> Result<crate::linalg::Assembler> {
     let pat = pattern(table, num_nodes, 2)?;
     let c = mat.e / (1.0 - mat.nu * mat.nu);
     let (nu, s) = (mat.nu, 0.5 * (1.0 - mat.nu));
@@ -135,7 +148,11 @@ pub fn traction_load(
         }
         let ep = edge_pieces(basis, e)?;
         let (t, a, tan, bounds) = (ep.triangle, ep.a, ep.b - ep.a, ep.breaks);
-        let inward = if basis.evaluable_on_edges() { 0.0 } else { 1e-3 * ep.hmin };
+        let inward = if basis.evaluable_on_edges() {
+            0.0
+        } else {
+            1e-3 * ep.hmin
+        };
         let centroid = {
             let tri = mesh.triangle_points(t);
             (tri[0] + tri[1] + tri[2]) / 3.0
@@ -194,7 +211,8 @@ pub fn plate_with_hole(
 ) -> Result<HoleResult> {
     let mesh = basis.mesh();
     let tag = |name: &str| {
-        mesh.tag_id(name).ok_or_else(|| Error::Input(format!("the mesh has no boundary tag '{name}'")))
+        mesh.tag_id(name)
+            .ok_or_else(|| Error::Input(format!("the mesh has no boundary tag '{name}'")))
     };
     let (left, bottom, right, top) = (tag("left")?, tag("bottom")?, tag("right")?, tag("top")?);
     let mat = PlaneStress::new(kirsch.e, kirsch.nu)?;
@@ -212,12 +230,33 @@ pub fn plate_with_hole(
         rows.extend(nodal_rows(mesh, &[bottom], 1, 2, &zero));
     } else {
         let pts = EdgePoints::for_basis(basis);
-        rows.extend(edge_rows(basis, &[left], EdgeQuantity::Value, 0, 2, &zero, &pts)?);
-        rows.extend(edge_rows(basis, &[bottom], EdgeQuantity::Value, 1, 2, &zero, &pts)?);
+        rows.extend(edge_rows(
+            basis,
+            &[left],
+            EdgeQuantity::Value,
+            0,
+            2,
+            &zero,
+            &pts,
+        )?);
+        rows.extend(edge_rows(
+            basis,
+            &[bottom],
+            EdgeQuantity::Value,
+            1,
+            2,
+            &zero,
+            &pts,
+        )?);
     }
     let (coef, stats) = solve_constrained(&k, &f, &rows)?;
     let (l2_stress_error, norm) = stress_error(fine, map, &coef, mat, &|x| kirsch.stress(x))?;
-    Ok(HoleResult { coef, stats, l2_stress_error, l2_stress_error_rel: l2_stress_error / norm })
+    Ok(HoleResult {
+        coef,
+        stats,
+        l2_stress_error,
+        l2_stress_error_rel: l2_stress_error / norm,
+    })
 }
 
 /// Absolute L² stress error and the L² norm of the exact stress, integrated on `fine`.

@@ -16,7 +16,11 @@ use std::sync::Arc;
 
 /// Sparsity pattern of a field with `dpn` components per node on the table's elements.
 pub fn pattern(table: &BasisTable, num_nodes: usize, dpn: usize) -> Result<Arc<DofPattern>> {
-    Ok(Arc::new(DofPattern::new(num_nodes, dpn, &table.elem_nodes)?))
+    Ok(Arc::new(DofPattern::new(
+        num_nodes,
+        dpn,
+        &table.elem_nodes,
+    )?))
 }
 
 /// Assembles `Σ_q w_q k(q, i, j)` over the function entries `i, j` of each point into a global
@@ -85,7 +89,11 @@ pub struct SolveStats {
 }
 
 /// Solves `K u = f` subject to the constraint rows, by exact elimination and sparse Cholesky.
-pub fn solve_constrained(asm: &Assembler, f: &[f64], rows: &[ConstraintRow]) -> Result<(Vec<f64>, SolveStats)> {
+pub fn solve_constrained(
+    asm: &Assembler,
+    f: &[f64],
+    rows: &[ConstraintRow],
+) -> Result<(Vec<f64>, SolveStats)> {
     let n = f.len();
     let elim = ConstraintElimination::new(n, rows)?;
     let (kr, fr, fill) = elim.reduce_with_stats(asm.matrix(), f)?;

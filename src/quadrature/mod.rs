@@ -78,11 +78,14 @@ pub fn push_mapped(rule: &[([f64; 3], f64)], tri: &[Vec2; 3], out: &mut Vec<Quad
 }
 
 /// How to integrate over one triangle of the parametric mesh.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+///
+/// The default, `cells-deg2`, was chosen by `rkdms study basis` (docs/study/basis.md): with plain
+/// DMS it is exact for the linear membrane and bending matrices (patch tests pass to 1e-16),
+/// while the paper's rule misses them and fails the patch tests.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum Rule {
     /// The paper's rule: 9 sub-triangles (edge trisection) × interior 3-point rule (2/3,1/6,1/6), 27 points.
-    #[default]
     Paper,
     /// m² sub-triangles × a degree-`degree` rule on each.
     Composite { m: usize, degree: usize },
@@ -91,6 +94,12 @@ pub enum Rule {
     /// Exact piecewise integration: the triangle is cut into convex cells by the given knot segments
     /// (see `cells`), each cell fan-triangulated, with a degree-`degree` rule per sub-triangle.
     Cells { degree: usize },
+}
+
+impl Default for Rule {
+    fn default() -> Self {
+        Rule::Cells { degree: 2 }
+    }
 }
 
 impl Rule {
@@ -405,7 +414,7 @@ mod tests {
             let e = bad.parse::<Rule>().unwrap_err().to_string();
             assert!(e.contains(&format!("'{bad}'")), "{e}");
         }
-        assert_eq!(Rule::default(), Rule::Paper);
+        assert_eq!(Rule::default(), Rule::Cells { degree: 2 });
     }
 
     #[test]

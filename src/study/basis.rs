@@ -57,7 +57,12 @@ impl Config {
     pub fn label(&self) -> String {
         match self.basis {
             BasisKind::Bezier => format!("bezier {}", self.quadrature),
-            b => format!("{} ρ={:.0}% {}", b.name(), 100.0 * self.offset, self.quadrature),
+            b => format!(
+                "{} ρ={:.0}% {}",
+                b.name(),
+                100.0 * self.offset,
+                self.quadrature
+            ),
         }
     }
 }
@@ -71,7 +76,10 @@ pub enum Built {
 
 impl Built {
     pub fn new(cfg: &Config, mesh: Mesh) -> Result<Built> {
-        let kp = KnotParams { offset: cfg.offset, ..Default::default() };
+        let kp = KnotParams {
+            offset: cfg.offset,
+            ..Default::default()
+        };
         Ok(match cfg.basis {
             BasisKind::Rkdms => Built::Rk(Rk::new(Dms::new(mesh, &kp)?)),
             BasisKind::Dms => Built::Dms(Dms::new(mesh, &kp)?),
@@ -96,34 +104,49 @@ impl Built {
     }
 }
 
+/// JSON writes non-finite numbers as `null`; read them back as NaN.
+fn f64_or_nan<'de, D: serde::Deserializer<'de>>(d: D) -> std::result::Result<f64, D::Error> {
+    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
+}
+
 /// Measured properties of one configuration on the unit square.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct PropertyRow {
     pub basis: BasisKind,
+    #[serde(deserialize_with = "f64_or_nan")]
     pub offset: f64,
     pub quadrature: String,
     pub n: usize,
     pub dofs: usize,
     /// max |Σ N − 1| (with h |Σ ∇N| and h² |Σ ∇²N|) over random, vertex, edge and knot-line points.
+    #[serde(deserialize_with = "f64_or_nan")]
     pub pu_error: f64,
+    #[serde(deserialize_with = "f64_or_nan")]
     pub pu_grad_error: f64,
+    #[serde(deserialize_with = "f64_or_nan")]
     pub pu_hess_error: f64,
     /// cond(D) over the quadrature points (RKDMS; null otherwise).
     pub cond_max: Option<f64>,
     pub cond_median: Option<f64>,
     /// h · max |[∇u]| across interior edges at ε = 1e-6 h, random coefficients in [−½, ½].
+    #[serde(deserialize_with = "f64_or_nan")]
     pub slope_jump: f64,
     /// Interior-row residual of K c for an exactly represented linear displacement (membrane)
     /// and quadratic deflection (bending), relative to Σ |K_ij c_j|: 0 means the patch test passes.
+    #[serde(deserialize_with = "f64_or_nan")]
     pub patch_membrane: f64,
+    #[serde(deserialize_with = "f64_or_nan")]
     pub patch_bending: f64,
     /// Free plate: eigenvalues below 1 of K φ = λ M φ (exactly 3 for a sound C¹ basis) and λ₄.
     pub zero_modes: Option<usize>,
     pub lambda4: Option<f64>,
+    #[serde(deserialize_with = "f64_or_nan")]
     pub points_per_element: f64,
+    #[serde(deserialize_with = "f64_or_nan")]
     pub support_mean: f64,
     pub support_max: usize,
     /// Wall time of the basis table per quadrature point (values + gradients + Hessians), ns.
+    #[serde(deserialize_with = "f64_or_nan")]
     pub ns_per_point: f64,
     pub error: Option<String>,
 }
@@ -183,7 +206,14 @@ impl StudyOptions {
         let r = |s: &str| s.parse::<Rule>().unwrap();
         StudyOptions {
             offsets: vec![0.01, 0.02, 0.04, 0.08, 0.15, 0.25, 0.40],
-            rules: vec![r("paper"), r("gauss-deg6"), r("sub4-deg5"), r("sub8-deg5"), r("cells-deg2"), r("cells-deg4")],
+            rules: vec![
+                r("paper"),
+                r("gauss-deg6"),
+                r("sub4-deg5"),
+                r("sub8-deg5"),
+                r("cells-deg2"),
+                r("cells-deg4"),
+            ],
             property_n: 8,
             problem_ns: vec![4, 8, 16, 32],
             convergence_configs: default_convergence_configs(),
@@ -197,8 +227,16 @@ impl StudyOptions {
             property_n: 4,
             problem_ns: vec![4, 8],
             convergence_configs: vec![
-                Config { basis: BasisKind::Rkdms, offset: 0.08, quadrature: r("paper") },
-                Config { basis: BasisKind::Dms, offset: 0.40, quadrature: r("cells-deg2") },
+                Config {
+                    basis: BasisKind::Rkdms,
+                    offset: 0.08,
+                    quadrature: r("paper"),
+                },
+                Config {
+                    basis: BasisKind::Dms,
+                    offset: 0.40,
+                    quadrature: r("cells-deg2"),
+                },
             ],
         }
     }
@@ -206,7 +244,11 @@ impl StudyOptions {
 
 fn default_convergence_configs() -> Vec<Config> {
     let r = |s: &str| s.parse::<Rule>().unwrap();
-    let c = |basis, offset, q: &str| Config { basis, offset, quadrature: r(q) };
+    let c = |basis, offset, q: &str| Config {
+        basis,
+        offset,
+        quadrature: r(q),
+    };
     vec![
         // The paper's configurations.
         c(BasisKind::Rkdms, 0.08, "paper"),
@@ -257,7 +299,11 @@ pub fn partition_of_unity_error(basis: &dyn Basis) -> Result<(f64, f64, f64)> {
         let mut pts = Vec::new();
         for _ in 0..6 {
             let (u, v) = (rng.next(), rng.next());
-            let (u, v) = if u + v > 1.0 { (1.0 - u, 1.0 - v) } else { (u, v) };
+            let (u, v) = if u + v > 1.0 {
+                (1.0 - u, 1.0 - v)
+            } else {
+                (u, v)
+            };
             pts.push(a + u * (b - a) + v * (c - a));
         }
         if on_edges {
@@ -313,7 +359,8 @@ pub fn slope_jump(basis: &dyn Basis, eps: f64) -> Result<f64> {
                 basis.eval(t, &(x + side * eps * h * nrm), &mut bp)?;
                 g[i] = bp.interpolate(&c).1;
             }
-            worst = worst.max(h * ((g[0][0] - g[1][0]).powi(2) + (g[0][1] - g[1][1]).powi(2)).sqrt());
+            worst =
+                worst.max(h * ((g[0][0] - g[1][0]).powi(2) + (g[0][1] - g[1][1]).powi(2)).sqrt());
         }
     }
     Ok(worst)
@@ -325,7 +372,9 @@ fn interior_nodes(mesh: &Mesh) -> Vec<bool> {
     let nv = mesh.num_vertices();
     let mut ok = vec![true; mesh.num_nodes()];
     for t in 0..mesh.num_triangles() {
-        let touches = mesh.triangles[t].iter().any(|&v| mesh.vertex_on_boundary[v as usize]);
+        let touches = mesh.triangles[t]
+            .iter()
+            .any(|&v| mesh.vertex_on_boundary[v as usize]);
         if touches {
             for (k, &n) in mesh.triangle_nodes(t).iter().enumerate() {
                 let _ = k;
@@ -339,7 +388,11 @@ fn interior_nodes(mesh: &Mesh) -> Vec<bool> {
     }
     // A vertex node is interior only if its whole star avoids the boundary.
     for v in 0..nv {
-        if mesh.vertex_triangles(v).iter().any(|&t| mesh.triangles[t as usize].iter().any(|&w| mesh.vertex_on_boundary[w as usize])) {
+        if mesh.vertex_triangles(v).iter().any(|&t| {
+            mesh.triangles[t as usize]
+                .iter()
+                .any(|&w| mesh.vertex_on_boundary[w as usize])
+        }) {
             ok[v] = false;
         }
     }
@@ -347,7 +400,12 @@ fn interior_nodes(mesh: &Mesh) -> Vec<bool> {
 }
 
 /// Max over interior rows b of |(K c)_b| / Σ_j |K_bj c_j| (0 if the quadrature passes the test).
-fn row_residual(k: faer::sparse::SparseColMatRef<'_, usize, f64>, c: &[f64], rows: &[bool], dpn: usize) -> f64 {
+fn row_residual(
+    k: faer::sparse::SparseColMatRef<'_, usize, f64>,
+    c: &[f64],
+    rows: &[bool],
+    dpn: usize,
+) -> f64 {
     let n = c.len();
     let mut kc = vec![0.0; n];
     sparse_matvec(k, c, &mut kc);
@@ -384,14 +442,22 @@ pub fn patch_residuals(basis: &dyn Basis, table: &BasisTable) -> Result<(f64, f6
     let mat = PlaneStress::new(1.0, 0.3)?;
     let mt = MappedTable::new(table, &Identity)?;
     let km = membrane::stiffness(table, &mt, n, mat)?;
-    let cx = basis.quasi_interpolate(&|p: &Vec2| (0.3 + 0.7 * p.x - 0.2 * p.y, [0.7, -0.2], [0.0; 3]));
-    let cy = basis.quasi_interpolate(&|p: &Vec2| (-0.1 + 0.4 * p.x + 0.9 * p.y, [0.4, 0.9], [0.0; 3]));
-    let c: Vec<f64> = (0..2 * n).map(|i| if i % 2 == 0 { cx[i / 2] } else { cy[i / 2] }).collect();
+    let cx =
+        basis.quasi_interpolate(&|p: &Vec2| (0.3 + 0.7 * p.x - 0.2 * p.y, [0.7, -0.2], [0.0; 3]));
+    let cy =
+        basis.quasi_interpolate(&|p: &Vec2| (-0.1 + 0.4 * p.x + 0.9 * p.y, [0.4, 0.9], [0.0; 3]));
+    let c: Vec<f64> = (0..2 * n)
+        .map(|i| if i % 2 == 0 { cx[i / 2] } else { cy[i / 2] })
+        .collect();
     let rm = row_residual(km.matrix(), &c, &inside, 2);
     // Bending: w = x² + 0.5 xy + 2 y² − x + 0.2.
     let kb = kirchhoff::bending_matrix(table, n, 1.0, 0.3)?;
     let cw = basis.quasi_interpolate(&|p: &Vec2| {
-        (p.x * p.x + 0.5 * p.x * p.y + 2.0 * p.y * p.y - p.x + 0.2, [2.0 * p.x + 0.5 * p.y - 1.0, 0.5 * p.x + 4.0 * p.y], [2.0, 0.5, 4.0])
+        (
+            p.x * p.x + 0.5 * p.x * p.y + 2.0 * p.y * p.y - p.x + 0.2,
+            [2.0 * p.x + 0.5 * p.y - 1.0, 0.5 * p.x + 4.0 * p.y],
+            [2.0, 0.5, 4.0],
+        )
     });
     let rb = row_residual(kb.matrix(), &cw, &inside, 1);
     Ok((rm, rb))
@@ -401,14 +467,21 @@ pub fn patch_residuals(basis: &dyn Basis, table: &BasisTable) -> Result<(f64, f6
 /// Gram matrix, no boundary conditions. Returns (count below 1, λ₄).
 /// `mass_table` integrates the Gram matrix (degree-4 integrand on cells) so that only the
 /// stiffness quadrature is under test.
-pub fn free_plate_modes(basis: &dyn Basis, table: &BasisTable, mass_table: &BasisTable) -> Result<(usize, f64)> {
+pub fn free_plate_modes(
+    basis: &dyn Basis,
+    table: &BasisTable,
+    mass_table: &BasisTable,
+) -> Result<(usize, f64)> {
     let n = basis.num_functions();
     let k = kirchhoff::bending_matrix(table, n, 1.0, 0.0)?;
     let m = kirchhoff::mass_matrix(mass_table, n)?;
     let kd = sparse_to_dense(k.matrix());
     let md = sparse_to_dense(m.matrix());
     let ev = generalized_eigenvalues_dense(&kd, &md)?;
-    Ok((ev.iter().filter(|&&l| l < 1.0).count(), ev.get(3).copied().unwrap_or(f64::NAN)))
+    Ok((
+        ev.iter().filter(|&&l| l < 1.0).count(),
+        ev.get(3).copied().unwrap_or(f64::NAN),
+    ))
 }
 
 fn properties(cfg: &Config, n: usize) -> PropertyRow {
@@ -462,7 +535,12 @@ fn properties(cfg: &Config, n: usize) -> PropertyRow {
         let nf = n.min(4);
         let built_f = Built::new(cfg, unit_square(nf)?)?;
         let tf = built_f.table(&cfg.quadrature)?;
-        let mass_rule: Rule = if built_f.basis().evaluable_on_edges() { "cells-deg4" } else { "sub8-deg5" }.parse()?;
+        let mass_rule: Rule = if built_f.basis().evaluable_on_edges() {
+            "cells-deg4"
+        } else {
+            "sub8-deg5"
+        }
+        .parse()?;
         let tm = built_f.table(&mass_rule)?;
         let (z, l4) = free_plate_modes(built_f.basis(), &tf, &tm)?;
         row.zero_modes = Some(z);
@@ -474,7 +552,6 @@ fn properties(cfg: &Config, n: usize) -> PropertyRow {
     }
     row
 }
-
 
 /// Runs one problem on one mesh.
 pub fn solve_problem(cfg: &Config, problem: &'static str, n: usize) -> ProblemRow {
@@ -503,9 +580,17 @@ pub fn solve_problem(cfg: &Config, problem: &'static str, n: usize) -> ProblemRo
                 let built = Built::new(cfg, mesh)?;
                 let b = built.basis();
                 let table = built.table(&cfg.quadrature)?;
-                let support = if problem == "ss-plate" { Support::SimplySupported } else { Support::Clamped };
+                let support = if problem == "ss-plate" {
+                    Support::SimplySupported
+                } else {
+                    Support::Clamped
+                };
                 let supports: Vec<(u32, Support)> = (0..4).map(|t| (t, support)).collect();
-                let method = if cfg.basis == BasisKind::Dms { BcMethod::Trace } else { BcMethod::Nodal };
+                let method = if cfg.basis == BasisKind::Dms {
+                    BcMethod::Trace
+                } else {
+                    BcMethod::Nodal
+                };
                 let (c, _) = kirchhoff::solve(b, &table, 1.0, 0.3, &supports, method, &|_| 1.0).map_err(|e| match e {
                     Error::Linalg(m) if cfg.basis == BasisKind::Bezier => Error::Linalg(format!(
                         "{m} (a C⁰ basis has no bending stiffness for piecewise-linear modes)"
@@ -529,13 +614,25 @@ pub fn solve_problem(cfg: &Config, problem: &'static str, n: usize) -> ProblemRo
                 let built = Built::new(cfg, mesh)?;
                 let b = built.basis();
                 let table = built.table(&cfg.quadrature)?;
-                let fine_rule: Rule = if b.evaluable_on_edges() { "cells-deg6" } else { "sub8-deg6" }.parse()?;
+                let fine_rule: Rule = if b.evaluable_on_edges() {
+                    "cells-deg6"
+                } else {
+                    "sub8-deg6"
+                }
+                .parse()?;
                 let fine = if b.evaluable_on_edges() && cfg.basis == BasisKind::Bezier {
                     built.table(&"sub4-deg8".parse()?)?
                 } else {
                     built.table(&fine_rule)?
                 };
-                let r = membrane::plate_with_hole(b, &table, &fine, &map, &Kirsch::paper(), cfg.basis != BasisKind::Dms)?;
+                let r = membrane::plate_with_hole(
+                    b,
+                    &table,
+                    &fine,
+                    &map,
+                    &Kirsch::paper(),
+                    cfg.basis != BasisKind::Dms,
+                )?;
                 row.value = Some(r.l2_stress_error);
                 row.error = Some(r.l2_stress_error_rel);
             }
@@ -556,12 +653,20 @@ pub fn sweep_configs(opts: &StudyOptions) -> Vec<Config> {
     for basis in [BasisKind::Rkdms, BasisKind::Dms] {
         for &offset in &opts.offsets {
             for rule in &opts.rules {
-                v.push(Config { basis, offset, quadrature: *rule });
+                v.push(Config {
+                    basis,
+                    offset,
+                    quadrature: *rule,
+                });
             }
         }
     }
     for rule in &opts.rules {
-        v.push(Config { basis: BasisKind::Bezier, offset: 0.0, quadrature: *rule });
+        v.push(Config {
+            basis: BasisKind::Bezier,
+            offset: 0.0,
+            quadrature: *rule,
+        });
     }
     v
 }
@@ -581,7 +686,10 @@ pub fn run(opts: &StudyOptions, progress: &mut dyn FnMut(&str)) -> StudyReport {
             r.patch_membrane,
             r.patch_bending,
             r.zero_modes,
-            r.error.as_deref().map(|e| format!(" FAILED: {e}")).unwrap_or_default()
+            r.error
+                .as_deref()
+                .map(|e| format!(" FAILED: {e}"))
+                .unwrap_or_default()
         ));
         properties.push(r);
     }
@@ -593,7 +701,11 @@ pub fn run(opts: &StudyOptions, progress: &mut dyn FnMut(&str)) -> StudyReport {
         .filter(|c| !opts.convergence_configs.iter().any(|d| same(c, d)))
         .map(|c| (c, vec![nmid]))
         .collect();
-    configs.extend(opts.convergence_configs.iter().map(|c| (c.clone(), opts.problem_ns.clone())));
+    configs.extend(
+        opts.convergence_configs
+            .iter()
+            .map(|c| (c.clone(), opts.problem_ns.clone())),
+    );
     for (cfg, ns) in &configs {
         for problem in PROBLEMS {
             let mut prev: Option<(f64, f64)> = None;
@@ -612,15 +724,22 @@ pub fn run(opts: &StudyOptions, progress: &mut dyn FnMut(&str)) -> StudyReport {
                     r.error.map(|e| format!("{e:.3e}")).unwrap_or("-".into()),
                     r.rate.map(|e| format!("{e:.2}")).unwrap_or("-".into()),
                     r.seconds,
-                    r.failure.as_deref().map(|e| format!(" FAILED: {e}")).unwrap_or_default()
+                    r.failure
+                        .as_deref()
+                        .map(|e| format!(" FAILED: {e}"))
+                        .unwrap_or_default()
                 ));
                 rows.push(r);
             }
         }
     }
     // Order rows by basis (default last), then configuration, problem, mesh.
-    let default = choose_default(&rows, opts);
-    StudyReport { properties, rows, default }
+    let default = choose_default(&rows, &properties);
+    StudyReport {
+        properties,
+        rows,
+        default,
+    }
 }
 
 fn properties_row(cfg: &Config, n: usize) -> PropertyRow {
@@ -631,54 +750,102 @@ fn same(a: &Config, b: &Config) -> bool {
     a.basis == b.basis && (a.offset - b.offset).abs() < 1e-12 && a.quadrature == b.quadrature
 }
 
-/// The default: among the convergence configurations that solved every problem on the finest
-/// mesh, the smallest geometric mean of the three relative errors; ties within 5 % go to the
-/// cheaper one.
-pub fn choose_default(rows: &[ProblemRow], opts: &StudyOptions) -> DefaultChoice {
-    let nmax = *opts.problem_ns.iter().max().unwrap();
-    let mut best: Option<(f64, f64, &Config)> = None;
-    for cfg in &opts.convergence_configs {
+/// The default, from the evidence alone: among the configurations run over the whole mesh
+/// sequence that solved every problem on the finest mesh, take those whose geometric mean of the
+/// three relative errors is within 5 % of the best; among these prefer one that passes the bending
+/// and membrane patch tests (residual < 1e-10, from the property rows), then the fewest quadrature
+/// points per element. Wall times are reported but not used (they are noisy on a shared machine).
+pub fn choose_default(rows: &[ProblemRow], properties: &[PropertyRow]) -> DefaultChoice {
+    let key = |b: BasisKind, o: f64, q: &str| (b, (o * 1e6).round() as i64, q.to_string());
+    let nmax = rows.iter().map(|r| r.n).max().unwrap_or(0);
+    let mut cands: Vec<((BasisKind, i64, String), f64)> = Vec::new();
+    let mut seen = Vec::new();
+    for r in rows {
+        let k = key(r.basis, r.offset, &r.quadrature);
+        if seen.contains(&k) {
+            continue;
+        }
+        seen.push(k.clone());
         let finest: Vec<&ProblemRow> = rows
             .iter()
-            .filter(|r| r.n == nmax && r.basis == cfg.basis && (r.offset - cfg.offset).abs() < 1e-12 && r.quadrature == cfg.quadrature.to_string())
+            .filter(|s| s.n == nmax && key(s.basis, s.offset, &s.quadrature) == k)
             .collect();
         if finest.len() != PROBLEMS.len() || finest.iter().any(|r| r.error.is_none()) {
             continue;
         }
-        let gm = (finest.iter().map(|r| r.error.unwrap().max(1e-300).ln()).sum::<f64>() / finest.len() as f64).exp();
-        let secs: f64 = finest.iter().map(|r| r.seconds).sum();
-        let better = match best {
-            None => true,
-            Some((g, s, _)) => gm < 0.95 * g || (gm < 1.05 * g && secs < s),
-        };
-        if better {
-            best = Some((gm, secs, cfg));
-        }
+        let gm = (finest
+            .iter()
+            .map(|r| r.error.unwrap().max(1e-300).ln())
+            .sum::<f64>()
+            / finest.len() as f64)
+            .exp();
+        cands.push((k, gm));
     }
-    match best {
-        Some((gm, secs, cfg)) => DefaultChoice {
-            basis: cfg.basis,
-            offset: cfg.offset,
-            quadrature: cfg.quadrature.to_string(),
-            reason: format!(
-                "smallest geometric mean of the relative errors of ss-plate, clamped-plate and plate-hole on the finest mesh (n = {nmax}): {gm:.3e}, {secs:.2} s for the three solves"
-            ),
-        },
-        None => DefaultChoice {
+    let Some(best) = cands.iter().map(|c| c.1).reduce(f64::min) else {
+        return DefaultChoice {
             basis: BasisKind::Dms,
             offset: 0.4,
             quadrature: "cells-deg2".into(),
-            reason: "no configuration solved every problem; library default kept".into(),
-        },
+            reason:
+                "no configuration solved every problem on the finest mesh; library default kept"
+                    .into(),
+        };
+    };
+    let prop = |k: &(BasisKind, i64, String)| {
+        properties
+            .iter()
+            .find(|p| key(p.basis, p.offset, &p.quadrature) == *k && p.error.is_none())
+    };
+    let mut near: Vec<&((BasisKind, i64, String), f64)> =
+        cands.iter().filter(|c| c.1 <= 1.05 * best).collect();
+    near.sort_by(|a, b| {
+        let pa = prop(&a.0);
+        let pb = prop(&b.0);
+        let pass = |p: Option<&PropertyRow>| {
+            p.is_some_and(|p| p.patch_bending < 1e-10 && p.patch_membrane < 1e-10)
+        };
+        let pts =
+            |p: Option<&PropertyRow>| p.map(|p| p.points_per_element).unwrap_or(f64::INFINITY);
+        pass(pb)
+            .cmp(&pass(pa))
+            .then(pts(pa).total_cmp(&pts(pb)))
+            .then(a.1.total_cmp(&b.1))
+    });
+    let (k, gm) = near[0].clone();
+    let p = prop(&k);
+    DefaultChoice {
+        basis: k.0,
+        offset: k.1 as f64 / 1e6,
+        quadrature: k.2.clone(),
+        reason: format!(
+            "geometric mean of the relative errors of ss-plate, clamped-plate and plate-hole on the finest mesh (n = {nmax}) \
+             {gm:.3e}, within 5 % of the best ({best:.3e}) among {} configurations; of the {} within 5 %, it passes the patch \
+             tests{} with the fewest quadrature points per element ({})",
+            cands.len(),
+            near.len(),
+            p.map(|p| format!(
+                " (residuals {:.1e} / {:.1e})",
+                p.patch_membrane, p.patch_bending
+            ))
+            .unwrap_or_default(),
+            p.map(|p| format!("{:.0}", p.points_per_element))
+                .unwrap_or("?".into())
+        ),
     }
 }
 
 /// Writes `basis.json` and `basis.md` (tables) into `dir`.
 pub fn write_report(report: &StudyReport, dir: &std::path::Path) -> Result<()> {
-    let io = |p: &std::path::Path, e: std::io::Error| Error::Io { path: p.display().to_string(), msg: e.to_string() };
+    let io = |p: &std::path::Path, e: std::io::Error| Error::Io {
+        path: p.display().to_string(),
+        msg: e.to_string(),
+    };
     std::fs::create_dir_all(dir).map_err(|e| io(dir, e))?;
     let jp = dir.join("basis.json");
-    let json = serde_json::to_string_pretty(report).map_err(|e| Error::Io { path: jp.display().to_string(), msg: e.to_string() })?;
+    let json = serde_json::to_string_pretty(report).map_err(|e| Error::Io {
+        path: jp.display().to_string(),
+        msg: e.to_string(),
+    })?;
     std::fs::write(&jp, json).map_err(|e| io(&jp, e))?;
     let mp = dir.join("basis.md");
     std::fs::write(&mp, markdown(report)).map_err(|e| io(&mp, e))?;
@@ -707,7 +874,13 @@ pub fn markdown(report: &StudyReport) -> String {
     s.push_str("| basis | ρ | rule | pts/el | PU | h·ΣN' | h²·ΣN'' | cond(D) max | slope jump | patch membrane | patch bending | free-plate λ<1 | λ₄ | support | ns/pt |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
     for r in &report.properties {
         if let Some(e) = &r.error {
-            s.push_str(&format!("| {} | {} | {} | failed: {} |||||||||||||\n", r.basis.name(), r.offset, r.quadrature, e.replace('|', "/")));
+            s.push_str(&format!(
+                "| {} | {} | {} | failed: {} |||||||||||||\n",
+                r.basis.name(),
+                r.offset,
+                r.quadrature,
+                e.replace('|', "/")
+            ));
             continue;
         }
         s.push_str(&format!(
@@ -750,4 +923,183 @@ pub fn markdown(report: &StudyReport) -> String {
         }
     }
     s
+}
+
+/// Charts of a report (SVG + PNG) into `dir`:
+/// `<problem>-error-dofs`, `<problem>-error-time` (convergence configurations),
+/// `<problem>-error-offset` (sensitivity on one mesh), `patch-bending-offset`, `slope-jump-offset`.
+pub fn write_charts(
+    report: &StudyReport,
+    dir: &std::path::Path,
+) -> Result<Vec<std::path::PathBuf>> {
+    use crate::plot::{Chart, Scale, Series};
+    let mut written = Vec::new();
+    let key = |b: BasisKind, o: f64, q: &str| (b, (o * 1e6).round() as i64, q.to_string());
+    let label = |b: BasisKind, o: f64, q: &str| match b {
+        BasisKind::Bezier => format!("bezier {q}"),
+        _ => format!("{} ρ={:.0}% {q}", b.name(), 100.0 * o),
+    };
+    // Configurations with more than one mesh are the convergence configurations.
+    let mut conv: Vec<(BasisKind, i64, String)> = Vec::new();
+    for r in &report.rows {
+        let k = key(r.basis, r.offset, &r.quadrature);
+        let count = report
+            .rows
+            .iter()
+            .filter(|s| key(s.basis, s.offset, &s.quadrature) == k && s.problem == r.problem)
+            .count();
+        if count > 1 && !conv.contains(&k) {
+            conv.push(k);
+        }
+    }
+    for problem in PROBLEMS {
+        for (xname, stem, xs) in [
+            ("degrees of freedom", "dofs", 0),
+            ("wall time of table build + solve [s]", "time", 1),
+        ] {
+            let mut chart = Chart::new(
+                format!(
+                    "{problem}: relative error against {}",
+                    if xs == 0 { "DOFs" } else { "wall time" }
+                ),
+                xname,
+                "relative error",
+                Scale::Log10,
+                Scale::Log10,
+            );
+            for k in &conv {
+                let pts: Vec<(f64, f64)> = report
+                    .rows
+                    .iter()
+                    .filter(|r| r.problem == problem && key(r.basis, r.offset, &r.quadrature) == *k)
+                    .filter_map(|r| {
+                        r.error
+                            .map(|e| (if xs == 0 { r.dofs as f64 } else { r.seconds }, e))
+                    })
+                    .collect();
+                if !pts.is_empty() {
+                    let mut s = Series::new(label(k.0, k.1 as f64 / 1e6, &k.2), pts);
+                    s.dashed = k.0 != BasisKind::Dms;
+                    chart.series.push(s);
+                }
+            }
+            if xs == 0 {
+                chart.reference_slopes.push((-1.0, "O(h²)".into()));
+            }
+            let p = dir.join(format!("{problem}-error-{stem}"));
+            if chart.series.iter().any(|s| !s.points.is_empty()) {
+                chart.write(&p)?;
+                written.push(p);
+            }
+        }
+        // Offset sensitivity on the middle mesh.
+        let nmid = report
+            .rows
+            .iter()
+            .filter(|r| r.problem == problem)
+            .map(|r| r.n)
+            .fold(0, usize::max)
+            / 2;
+        let mut chart = Chart::new(
+            format!("{problem}: relative error against knot offset (n = {nmid})"),
+            "knot offset ρ",
+            "relative error",
+            Scale::Log10,
+            Scale::Log10,
+        );
+        let mut groups: Vec<(BasisKind, String)> = Vec::new();
+        for r in report
+            .rows
+            .iter()
+            .filter(|r| r.problem == problem && r.n == nmid && r.basis != BasisKind::Bezier)
+        {
+            if !groups.contains(&(r.basis, r.quadrature.clone())) {
+                groups.push((r.basis, r.quadrature.clone()));
+            }
+        }
+        for (b, q) in &groups {
+            let mut pts: Vec<(f64, f64)> = report
+                .rows
+                .iter()
+                .filter(|r| {
+                    r.problem == problem && r.n == nmid && r.basis == *b && r.quadrature == *q
+                })
+                .filter_map(|r| r.error.map(|e| (r.offset, e)))
+                .collect();
+            pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+            pts.dedup_by(|a, b| a.0 == b.0);
+            let mut s = Series::new(format!("{} {q}", b.name()), pts);
+            s.dashed = *b == BasisKind::Rkdms;
+            chart.series.push(s);
+        }
+        let p = dir.join(format!("{problem}-error-offset"));
+        if chart.series.iter().any(|s| !s.points.is_empty()) {
+            chart.write(&p)?;
+            written.push(p);
+        }
+    }
+    for (stem, title, f) in [
+        (
+            "patch-bending-offset",
+            "bending patch-test residual against knot offset",
+            0,
+        ),
+        (
+            "slope-jump-offset",
+            "h·|slope jump| across mesh edges against knot offset",
+            1,
+        ),
+    ] {
+        let mut chart = Chart::new(
+            title,
+            "knot offset ρ",
+            if f == 0 { "residual" } else { "h·|[∇u]|" },
+            Scale::Log10,
+            Scale::Log10,
+        );
+        let mut groups: Vec<(BasisKind, String)> = Vec::new();
+        for r in report
+            .properties
+            .iter()
+            .filter(|r| r.basis != BasisKind::Bezier)
+        {
+            let g = (
+                r.basis,
+                if f == 0 {
+                    r.quadrature.clone()
+                } else {
+                    String::new()
+                },
+            );
+            if !groups.contains(&g) {
+                groups.push(g);
+            }
+        }
+        for (b, q) in &groups {
+            let mut pts: Vec<(f64, f64)> = report
+                .properties
+                .iter()
+                .filter(|r| r.basis == *b && (f == 1 || r.quadrature == *q) && r.error.is_none())
+                .map(|r| {
+                    (
+                        r.offset,
+                        if f == 0 {
+                            r.patch_bending.max(1e-17)
+                        } else {
+                            r.slope_jump
+                        },
+                    )
+                })
+                .collect();
+            pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+            pts.dedup_by(|a, b| a.0 == b.0);
+            let mut s = Series::new(format!("{} {q}", b.name()).trim().to_string(), pts);
+            s.dashed = *b == BasisKind::Rkdms;
+            chart.series.push(s);
+        }
+        let p = dir.join(stem);
+        chart.write(&p)?;
+        written.push(p);
+    }
+    Ok(written)
 }

@@ -32,7 +32,12 @@ pub struct BasisBenchRow {
     pub bytes_per_point: f64,
 }
 
-fn time_table(built: &Built, rule: &Rule, threads: usize, reps: usize) -> Result<(f64, crate::basis::table::BasisTable)> {
+fn time_table(
+    built: &Built,
+    rule: &Rule,
+    threads: usize,
+    reps: usize,
+) -> Result<(f64, crate::basis::table::BasisTable)> {
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()
@@ -52,12 +57,36 @@ fn time_table(built: &Built, rule: &Rule, threads: usize, reps: usize) -> Result
 pub fn run(n: usize, reps: usize, progress: &mut dyn FnMut(&str)) -> Result<Vec<BasisBenchRow>> {
     let r = |s: &str| s.parse::<Rule>().unwrap();
     let configs = [
-        Config { basis: BasisKind::Bezier, offset: 0.0, quadrature: r("paper") },
-        Config { basis: BasisKind::Dms, offset: 0.08, quadrature: r("paper") },
-        Config { basis: BasisKind::Rkdms, offset: 0.08, quadrature: r("paper") },
-        Config { basis: BasisKind::Dms, offset: 0.4, quadrature: r("cells-deg2") },
-        Config { basis: BasisKind::Dms, offset: 0.4, quadrature: r("cells-deg4") },
-        Config { basis: BasisKind::Rkdms, offset: 0.08, quadrature: r("sub8-deg5") },
+        Config {
+            basis: BasisKind::Bezier,
+            offset: 0.0,
+            quadrature: r("paper"),
+        },
+        Config {
+            basis: BasisKind::Dms,
+            offset: 0.08,
+            quadrature: r("paper"),
+        },
+        Config {
+            basis: BasisKind::Rkdms,
+            offset: 0.08,
+            quadrature: r("paper"),
+        },
+        Config {
+            basis: BasisKind::Dms,
+            offset: 0.4,
+            quadrature: r("cells-deg2"),
+        },
+        Config {
+            basis: BasisKind::Dms,
+            offset: 0.4,
+            quadrature: r("cells-deg4"),
+        },
+        Config {
+            basis: BasisKind::Rkdms,
+            offset: 0.08,
+            quadrature: r("sub8-deg5"),
+        },
     ];
     let threads = rayon::current_num_threads();
     let mut rows = Vec::new();
