@@ -10,6 +10,8 @@
 //! * [`linalg`]: sparsity patterns, sparse assembly, linear-constraint elimination, faer solves.
 //! * [`plate`]: the linear acid tests on the basis (plane stress, Kirchhoff plate).
 
+#![allow(clippy::needless_range_loop)] // index loops read closer to the formulas in numerical kernels
+
 pub mod basis;
 pub mod constraints;
 pub mod error;

@@ -2,7 +2,7 @@
 //! boundary conditions, patch tests and the free-plate spectrum (issue 2 acid tests).
 use rkdms::basis::dms::Dms;
 use rkdms::basis::knots::KnotParams;
-use rkdms::basis::{Basis, evaluate};
+use rkdms::basis::evaluate;
 use rkdms::geom::Vec2;
 use rkdms::mesh::generate::{Diagonal, rectangle};
 use rkdms::plate::exact::{CLAMPED_SQUARE_CENTRE, navier_uniform};

@@ -101,7 +101,7 @@ impl Rk {
         } else {
             f64::INFINITY
         };
-        if !(cond <= self.cond_limit) {
+        if cond.is_nan() || cond > self.cond_limit {
             return Err(Error::Basis(format!(
                 "RKDMS moment matrix is rank-deficient at ({}, {}) in triangle {t} (cond(D) = {cond:e}, \
                  {k} nonzero DMS functions): RKDMS cannot be evaluated on or near mesh edges and vertices",

@@ -163,28 +163,46 @@ pub fn in_bbox(knots: &[Vec2], x: &Vec2) -> bool {
     x.x >= lo.x && x.x <= hi.x && x.y >= lo.y && x.y <= hi.y
 }
 
-/// A degree-0 leaf: a knot triangle and `1/|d|` (0 for a collinear triple).
+/// A degree-0 leaf: a knot triangle and `1/|d|` (0 for a collinear triple), with its three edge
+/// tests precomputed: edge `i` in canonical order `(p, q)` and a sign `s` such that the inside is
+/// `s·d(x, p, q) > 0`, plus the inward normal for ties (the same decisions as [`in_half_open_dir`]).
 #[derive(Clone, Copy, Debug)]
 struct Leaf {
-    t: [Vec2; 3],
+    edges: [(Vec2, Vec2, f64, Vec2); 3],
     inv: f64,
 }
 
 impl Leaf {
     fn new(t: [Vec2; 3]) -> Leaf {
         let dv = d(&t[0], &t[1], &t[2]);
-        Leaf {
-            t,
-            inv: if dv == 0.0 { 0.0 } else { 1.0 / dv.abs() },
-        }
+        let sign = if dv == 0.0 { 1.0 } else { dv.signum() };
+        let edges = [0, 1, 2].map(|i| {
+            let (a, b) = (t[(i + 1) % 3], t[(i + 2) % 3]);
+            let g = Vec2::new(sign * (a.y - b.y), sign * (b.x - a.x));
+            if (a.x, a.y) <= (b.x, b.y) { (a, b, sign, g) } else { (b, a, -sign, g) }
+        });
+        Leaf { edges, inv: if dv == 0.0 { 0.0 } else { 1.0 / dv.abs() } }
     }
     #[inline]
     fn eval(&self, x: &Vec2, r: &Vec2) -> f64 {
-        if self.inv != 0.0 && in_half_open_dir(x, &self.t, r) {
-            self.inv
-        } else {
-            0.0
+        if self.inv == 0.0 {
+            return 0.0;
         }
+        for (p, q, s, g) in &self.edges {
+            let num = s * d(x, p, q);
+            if num > 0.0 {
+                continue;
+            }
+            if num < 0.0 {
+                return 0.0;
+            }
+            let gr = g.dot(r);
+            let gperp = g.x * (-r.y) + g.y * r.x;
+            if !(gr > 0.0 || (gr == 0.0 && gperp > 0.0)) {
+                return 0.0;
+            }
+        }
+        self.inv
     }
 }
 

@@ -50,7 +50,7 @@ impl MappedTable {
         for q in 0..table.num_points() {
             let (xq, j) = map.eval(&table.qp_pos[q]);
             let dj = j.determinant();
-            if !(dj > 0.0) {
+            if dj.is_nan() || dj <= 0.0 {
                 return Err(Error::Input(format!(
                     "the map is not orientation-preserving at ({}, {}): det J = {dj:e}",
                     table.qp_pos[q].x, table.qp_pos[q].y
