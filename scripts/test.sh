@@ -12,4 +12,4 @@ if [ ! -f /usr/share/fonts/truetype/dejavu/DejaVuSans.ttf ] && [ -z "${RKDMS_FON
     echo "warning: no DejaVu font; PNG chart tests will fail (install fonts-dejavu-core or set RKDMS_FONT)"
   fi
 fi
-cargo test --release --all-targets 2>&1
+cargo test --release 2>&1
