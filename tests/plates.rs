@@ -1,8 +1,8 @@
 //! Linear plates and membranes on the bases against closed-form solutions: convergence, exact
 //! boundary conditions, patch tests and the free-plate spectrum (issue 2 acid tests).
 use rkdms::basis::dms::Dms;
-use rkdms::basis::knots::KnotParams;
 use rkdms::basis::evaluate;
+use rkdms::basis::knots::KnotParams;
 use rkdms::geom::Vec2;
 use rkdms::mesh::generate::{Diagonal, rectangle};
 use rkdms::plate::exact::{CLAMPED_SQUARE_CENTRE, navier_uniform};

@@ -51,6 +51,18 @@ fn orient_canonical(p: &Vec2, a: &Vec2, b: &Vec2) -> f64 {
     }
 }
 
+/// A point whose orientation determinant with an edge is below this (relative to the product of
+/// its distances to the edge's ends) counts as lying on the edge line, and the perturbation
+/// direction decides. Points computed on a line (edge midpoints, boundary points) are rarely
+/// exactly on it in floating point; without the tolerance a boundary point could be classified
+/// as outside the domain and take one-sided Hessians from there.
+pub const ON_LINE_TOL: f64 = 1e-13;
+
+#[inline]
+fn linf(v: &Vec2) -> f64 {
+    v.x.abs().max(v.y.abs())
+}
+
 /// Half-open membership `p ∈ [T)` for a non-degenerate triangle (either orientation), with the
 /// standard direction `r = (1, 0⁺)`.
 pub fn in_half_open(p: &Vec2, t: &[Vec2; 3]) -> bool {
@@ -70,10 +82,11 @@ pub fn in_half_open_dir(p: &Vec2, t: &[Vec2; 3], r: &Vec2) -> bool {
         let (a, b) = (&t[(i + 1) % 3], &t[(i + 2) % 3]);
         // λ_i ∝ d(p, a, b) / d(T); its gradient direction is the inward normal of edge (a, b).
         let num = sign * orient_canonical(p, a, b);
-        if num > 0.0 {
+        let tol = ON_LINE_TOL * linf(&(a - p)) * linf(&(b - p));
+        if num > tol {
             continue;
         }
-        if num < 0.0 {
+        if num < -tol {
             return false;
         }
         // On the edge line: decide by the perturbation direction.
@@ -179,9 +192,16 @@ impl Leaf {
         let edges = [0, 1, 2].map(|i| {
             let (a, b) = (t[(i + 1) % 3], t[(i + 2) % 3]);
             let g = Vec2::new(sign * (a.y - b.y), sign * (b.x - a.x));
-            if (a.x, a.y) <= (b.x, b.y) { (a, b, sign, g) } else { (b, a, -sign, g) }
+            if (a.x, a.y) <= (b.x, b.y) {
+                (a, b, sign, g)
+            } else {
+                (b, a, -sign, g)
+            }
         });
-        Leaf { edges, inv: if dv == 0.0 { 0.0 } else { 1.0 / dv.abs() } }
+        Leaf {
+            edges,
+            inv: if dv == 0.0 { 0.0 } else { 1.0 / dv.abs() },
+        }
     }
     #[inline]
     fn eval(&self, x: &Vec2, r: &Vec2) -> f64 {
@@ -190,10 +210,11 @@ impl Leaf {
         }
         for (p, q, s, g) in &self.edges {
             let num = s * d(x, p, q);
-            if num > 0.0 {
+            let tol = ON_LINE_TOL * linf(&(p - x)) * linf(&(q - x));
+            if num > tol {
                 continue;
             }
-            if num < 0.0 {
+            if num < -tol {
                 return 0.0;
             }
             let gr = g.dot(r);
