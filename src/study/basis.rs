@@ -128,6 +128,12 @@ pub struct PropertyRow {
     /// cond(D) over the quadrature points (RKDMS; null otherwise).
     pub cond_max: Option<f64>,
     pub cond_median: Option<f64>,
+    /// RKDMS only: fraction of the quadrature points where Φ equals the P2 Lagrange basis of the
+    /// element (|Φ − φ_P2| ≤ 1e-10 for all its functions), and max |Φ − φ_P2| elsewhere.
+    #[serde(default)]
+    pub rk_p2_fraction: Option<f64>,
+    #[serde(default)]
+    pub rk_p2_max_dev: Option<f64>,
     /// h · max |[∇u]| across interior edges at ε = 1e-6 h, random coefficients in [−½, ½].
     #[serde(deserialize_with = "f64_or_nan")]
     pub slope_jump: f64,
@@ -366,6 +372,49 @@ pub fn slope_jump(basis: &dyn Basis, eps: f64) -> Result<f64> {
     Ok(worst)
 }
 
+/// Fraction of table points where the basis equals the element's P2 Lagrange functions, and the
+/// largest deviation at the other points.
+pub fn p2_agreement(mesh: &Mesh, table: &BasisTable) -> (f64, f64) {
+    let (mut same, mut dev) = (0usize, 0.0f64);
+    for t in 0..mesh.num_triangles() {
+        let nodes = mesh.triangle_nodes(t);
+        let w = mesh.triangle_points(t);
+        for q in table.points_of(t) {
+            let (l, _) = crate::geom::barycentric(&table.qp_pos[q], &w);
+            let p2 = [
+                l[0] * (2.0 * l[0] - 1.0),
+                l[1] * (2.0 * l[1] - 1.0),
+                l[2] * (2.0 * l[2] - 1.0),
+                4.0 * l[0] * l[1],
+                4.0 * l[1] * l[2],
+                4.0 * l[2] * l[0],
+            ];
+            let mut worst = 0.0f64;
+            let mut seen = [false; 6];
+            for i in table.functions_at(q) {
+                match nodes.iter().position(|&n| n == table.node[i]) {
+                    Some(k) => {
+                        seen[k] = true;
+                        worst = worst.max((table.value[i] - p2[k]).abs());
+                    }
+                    None => worst = worst.max(table.value[i].abs()),
+                }
+            }
+            for k in 0..6 {
+                if !seen[k] {
+                    worst = worst.max(p2[k].abs());
+                }
+            }
+            if worst <= 1e-10 {
+                same += 1;
+            } else {
+                dev = dev.max(worst);
+            }
+        }
+    }
+    (same as f64 / table.num_points().max(1) as f64, dev)
+}
+
 /// Nodes whose functions vanish with their gradients on the boundary: every vertex of every
 /// triangle containing the node is an interior vertex.
 fn interior_nodes(mesh: &Mesh) -> Vec<bool> {
@@ -496,6 +545,8 @@ fn properties(cfg: &Config, n: usize) -> PropertyRow {
         pu_hess_error: f64::NAN,
         cond_max: None,
         cond_median: None,
+        rk_p2_fraction: None,
+        rk_p2_max_dev: None,
         slope_jump: f64::NAN,
         patch_membrane: f64::NAN,
         patch_bending: f64::NAN,
@@ -524,6 +575,9 @@ fn properties(cfg: &Config, n: usize) -> PropertyRow {
         if built.rk().is_some() {
             row.cond_max = Some(table.max_cond);
             row.cond_median = Some(table.median_cond);
+            let (frac, dev) = p2_agreement(b.mesh(), &table);
+            row.rk_p2_fraction = Some(frac);
+            row.rk_p2_max_dev = Some(dev);
         }
         row.points_per_element = table.num_points() as f64 / table.num_elements() as f64;
         row.support_mean = table.mean_support();
