@@ -59,11 +59,8 @@ impl Basis for Bezier {
             c[v] = f(&m.vertices[v]).0;
         }
         for (e, [a, b]) in m.edges.iter().enumerate() {
-            let (pa, pb) = (m.vertices[*a as usize], m.vertices[*b as usize]);
-            let (val, _, h) = f(&(0.5 * (pa + pb)));
-            let t = pb - pa;
             c[nv + e] =
-                val - 0.125 * (h[0] * t.x * t.x + 2.0 * h[1] * t.x * t.y + h[2] * t.y * t.y);
+                super::edge_coefficient(f, &m.vertices[*a as usize], &m.vertices[*b as usize]);
         }
         c
     }

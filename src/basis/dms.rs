@@ -201,12 +201,8 @@ impl Basis for Dms {
             c[v] = val + 0.5 * (g[0] * dv.x + g[1] * dv.y);
         }
         for (e, [a, b]) in m.edges.iter().enumerate() {
-            let (pa, pb) = (m.vertices[*a as usize], m.vertices[*b as usize]);
-            let mid = 0.5 * (pa + pb);
-            let (val, _, h) = f(&mid);
-            let t = pb - pa;
             c[nv + e] =
-                val - 0.125 * (h[0] * t.x * t.x + 2.0 * h[1] * t.x * t.y + h[2] * t.y * t.y);
+                super::edge_coefficient(f, &m.vertices[*a as usize], &m.vertices[*b as usize]);
         }
         c
     }

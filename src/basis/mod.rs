@@ -69,6 +69,14 @@ impl BasisPoint {
 /// A smooth scalar function with its gradient and Hessian, for quasi-interpolation.
 pub type Jet = (f64, [f64; 2], [f64; 3]);
 
+/// Edge coefficient of a quadratic quasi-interpolant from the jet at the edge midpoint:
+/// `c_e = f(m) − ⅛ (b − a)ᵀ ∇²f(m) (b − a)`, exact on P2 for Bézier and DMS alike (dms.md §2.3).
+pub fn edge_coefficient(f: &dyn Fn(&Vec2) -> Jet, a: &Vec2, b: &Vec2) -> f64 {
+    let (val, _, h) = f(&(0.5 * (a + b)));
+    let t = b - a;
+    val - 0.125 * (h[0] * t.x * t.x + 2.0 * h[1] * t.x * t.y + h[2] * t.y * t.y)
+}
+
 /// The common interface of every basis.
 pub trait Basis: Sync + Send {
     /// Short name used in tables and scene files ("dms", "rkdms", "bezier").

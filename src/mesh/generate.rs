@@ -503,23 +503,6 @@ pub fn polygon_unstructured(
     Mesh::new(vertices, tris, tag_names, tag_fn)
 }
 
-/// splitmix64 pseudo-random generator (deterministic, no dependencies).
-struct SplitMix64(u64);
-
-impl SplitMix64 {
-    fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-    /// Uniform in [0, 1).
-    fn next_f64(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
-    }
-}
-
 /// Moves every interior vertex by a deterministic pseudo-random offset (uniform direction,
 /// length uniform in `[0, amplitude × h_v)` with `h_v` the shortest edge incident to the vertex);
 /// boundary vertices, the connectivity and the edge tags are kept. The sequence depends only on
@@ -537,7 +520,7 @@ pub fn perturb_interior(mesh: &Mesh, amplitude: f64, seed: u64) -> Result<Mesh> 
         h[*a as usize] = h[*a as usize].min(len);
         h[*b as usize] = h[*b as usize].min(len);
     }
-    let mut rng = SplitMix64(seed);
+    let mut rng = crate::rng::SplitMix64(seed);
     let mut vertices = mesh.vertices.clone();
     for v in 0..nv {
         let (u1, u2) = (rng.next_f64(), rng.next_f64());

@@ -54,6 +54,14 @@ pub struct Config {
 }
 
 impl Config {
+    /// `quadrature` by name (`paper`, `cells-deg2`, …); panics on a bad name (for literals).
+    pub fn new(basis: BasisKind, offset: f64, quadrature: &str) -> Config {
+        Config {
+            basis,
+            offset,
+            quadrature: quadrature.parse().expect("valid quadrature name"),
+        }
+    }
     pub fn label(&self) -> String {
         match self.basis {
             BasisKind::Bezier => format!("bezier {}", self.quadrature),
@@ -233,28 +241,15 @@ impl StudyOptions {
             property_n: 4,
             problem_ns: vec![4, 8],
             convergence_configs: vec![
-                Config {
-                    basis: BasisKind::Rkdms,
-                    offset: 0.08,
-                    quadrature: r("paper"),
-                },
-                Config {
-                    basis: BasisKind::Dms,
-                    offset: 0.40,
-                    quadrature: r("cells-deg2"),
-                },
+                Config::new(BasisKind::Rkdms, 0.08, "paper"),
+                Config::new(BasisKind::Dms, 0.40, "cells-deg2"),
             ],
         }
     }
 }
 
 fn default_convergence_configs() -> Vec<Config> {
-    let r = |s: &str| s.parse::<Rule>().unwrap();
-    let c = |basis, offset, q: &str| Config {
-        basis,
-        offset,
-        quadrature: r(q),
-    };
+    let c = Config::new;
     vec![
         // The paper's configurations.
         c(BasisKind::Rkdms, 0.08, "paper"),
@@ -277,17 +272,7 @@ fn unit_square(n: usize) -> Result<Mesh> {
     rectangle(n, n, 0.0, 0.0, 1.0, 1.0, Diagonal::Slash)
 }
 
-/// Deterministic pseudo-random numbers in [0, 1) (splitmix64).
-struct Rng(u64);
-impl Rng {
-    fn next(&mut self) -> f64 {
-        self.0 = self.0.wrapping_add(0x9E3779B97F4A7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58476D1CE4E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D049BB133111EB);
-        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
-    }
-}
+use crate::rng::SplitMix64 as Rng;
 
 /// Partition-of-unity errors (value, h·gradient, h²·Hessian) at random, vertex, edge-midpoint and
 /// knot-line points of every triangle. RKDMS is sampled strictly inside triangles.
@@ -304,7 +289,7 @@ pub fn partition_of_unity_error(basis: &dyn Basis) -> Result<(f64, f64, f64)> {
         let g = (a + b + c) / 3.0;
         let mut pts = Vec::new();
         for _ in 0..6 {
-            let (u, v) = (rng.next(), rng.next());
+            let (u, v) = (rng.next_f64(), rng.next_f64());
             let (u, v) = if u + v > 1.0 {
                 (1.0 - u, 1.0 - v)
             } else {
@@ -315,7 +300,7 @@ pub fn partition_of_unity_error(basis: &dyn Basis) -> Result<(f64, f64, f64)> {
         if on_edges {
             pts.extend([a, b, c, 0.5 * (a + b), 0.5 * (b + c), 0.5 * (c + a)]);
             for s in basis.break_segments(t).iter().take(20) {
-                let p = s[0] + rng.next() * (s[1] - s[0]);
+                let p = s[0] + rng.next_f64() * (s[1] - s[0]);
                 let (l, _) = crate::geom::barycentric(&p, &[a, b, c]);
                 if l.iter().all(|&x| x >= 0.0) {
                     pts.push(p);
@@ -343,7 +328,9 @@ pub fn slope_jump(basis: &dyn Basis, eps: f64) -> Result<f64> {
     let mesh = basis.mesh();
     let h = mesh.max_edge_length();
     let mut rng = Rng(5);
-    let c: Vec<f64> = (0..mesh.num_nodes()).map(|_| rng.next() - 0.5).collect();
+    let c: Vec<f64> = (0..mesh.num_nodes())
+        .map(|_| rng.next_f64() - 0.5)
+        .collect();
     let mut bp = BasisPoint::default();
     let mut worst = 0.0f64;
     for e in 0..mesh.num_edges() {
@@ -355,7 +342,7 @@ pub fn slope_jump(basis: &dyn Basis, eps: f64) -> Result<f64> {
         let tan = (b - a).normalize();
         let nrm = Vec2::new(-tan.y, tan.x);
         for k in 0..2 {
-            let s = 0.2 + 0.6 * (k as f64 + rng.next()) / 2.0;
+            let s = 0.2 + 0.6 * (k as f64 + rng.next_f64()) / 2.0;
             let x = a + s * (b - a);
             let mut g = [[0.0; 2]; 2];
             for (i, t) in [t1 as usize, t2 as usize].into_iter().enumerate() {

@@ -55,38 +55,13 @@ fn time_table(
 
 /// Runs the benchmark on an n × n × 2 unit-square mesh.
 pub fn run(n: usize, reps: usize, progress: &mut dyn FnMut(&str)) -> Result<Vec<BasisBenchRow>> {
-    let r = |s: &str| s.parse::<Rule>().unwrap();
     let configs = [
-        Config {
-            basis: BasisKind::Bezier,
-            offset: 0.0,
-            quadrature: r("paper"),
-        },
-        Config {
-            basis: BasisKind::Dms,
-            offset: 0.08,
-            quadrature: r("paper"),
-        },
-        Config {
-            basis: BasisKind::Rkdms,
-            offset: 0.08,
-            quadrature: r("paper"),
-        },
-        Config {
-            basis: BasisKind::Dms,
-            offset: 0.4,
-            quadrature: r("cells-deg2"),
-        },
-        Config {
-            basis: BasisKind::Dms,
-            offset: 0.4,
-            quadrature: r("cells-deg4"),
-        },
-        Config {
-            basis: BasisKind::Rkdms,
-            offset: 0.08,
-            quadrature: r("sub8-deg5"),
-        },
+        Config::new(BasisKind::Bezier, 0.0, "paper"),
+        Config::new(BasisKind::Dms, 0.08, "paper"),
+        Config::new(BasisKind::Rkdms, 0.08, "paper"),
+        Config::new(BasisKind::Dms, 0.4, "cells-deg2"),
+        Config::new(BasisKind::Dms, 0.4, "cells-deg4"),
+        Config::new(BasisKind::Rkdms, 0.08, "sub8-deg5"),
     ];
     let threads = rayon::current_num_threads();
     let mut rows = Vec::new();
