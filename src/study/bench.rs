@@ -30,6 +30,9 @@ pub struct BasisBenchRow {
     pub speedup: f64,
     /// Bytes of the precomputed table per point.
     pub bytes_per_point: f64,
+    /// Knot-arrangement cells per triangle (mean, max), for `cells-*` rules.
+    pub cells_mean: Option<f64>,
+    pub cells_max: Option<usize>,
 }
 
 fn time_table(
@@ -91,9 +94,26 @@ pub fn run(n: usize, reps: usize, progress: &mut dyn FnMut(&str)) -> Result<Vec<
             threads,
             speedup: t1 / tn,
             bytes_per_point: bytes / np,
+            cells_mean: None,
+            cells_max: None,
         };
+        let mut row = row;
+        if matches!(cfg.quadrature, Rule::Cells { .. }) {
+            let b = built.basis();
+            let counts: Vec<usize> = (0..b.mesh().num_triangles())
+                .map(|t| {
+                    crate::quadrature::cells::cell_stats(
+                        &b.mesh().triangle_points(t),
+                        &b.break_segments(t),
+                    )
+                    .cells
+                })
+                .collect();
+            row.cells_mean = Some(counts.iter().sum::<usize>() as f64 / counts.len() as f64);
+            row.cells_max = counts.iter().copied().max();
+        }
         progress(&format!(
-            "{:<7} ρ={:<4} {:<11} pts/el {:>6.1} support {:.2} (max {}) setup {:>7.1} ms | 1 thread {:>7.0} ns/pt {:>8.1} µs/el | {} threads {:>7.0} ns/pt (×{:.2}) | {:.0} B/pt",
+            "{:<7} ρ={:<4} {:<11} pts/el {:>6.1} support {:.2} (max {}) setup {:>7.1} ms | 1 thread {:>7.0} ns/pt {:>8.1} µs/el | {} threads {:>7.0} ns/pt (×{:.2}) | {:.0} B/pt{}",
             cfg.basis.name(),
             cfg.offset,
             row.quadrature,
@@ -106,7 +126,11 @@ pub fn run(n: usize, reps: usize, progress: &mut dyn FnMut(&str)) -> Result<Vec<
             threads,
             row.ns_per_point_all,
             row.speedup,
-            row.bytes_per_point
+            row.bytes_per_point,
+            match (row.cells_mean, row.cells_max) {
+                (Some(m), Some(x)) => format!(" | cells/triangle {m:.1} (max {x})"),
+                _ => String::new(),
+            }
         ));
         rows.push(row);
     }
