@@ -117,6 +117,7 @@ fn study_basis(
     };
     // The default is re-derived from the evidence, also for a saved report.
     report.default = rkdms::study::basis::choose_default(&report.rows, &report.properties);
+    rkdms::study::basis::attach_properties(&mut report);
     write_report(&report, out)?;
     match write_charts(&report, out) {
         Ok(files) => eprintln!("{} charts written", files.len()),

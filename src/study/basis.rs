@@ -184,6 +184,22 @@ pub struct ProblemRow {
     pub reference: f64,
     pub seconds: f64,
     pub failure: Option<String>,
+    /// The configuration's measured properties from the property sweep (see [`PropertyRow`]),
+    /// repeated here so every row carries its own evidence.
+    #[serde(default)]
+    pub pu_error: Option<f64>,
+    #[serde(default)]
+    pub cond_max: Option<f64>,
+    #[serde(default)]
+    pub slope_jump: Option<f64>,
+    #[serde(default)]
+    pub patch_membrane: Option<f64>,
+    #[serde(default)]
+    pub patch_bending: Option<f64>,
+    #[serde(default)]
+    pub zero_modes: Option<usize>,
+    #[serde(default)]
+    pub ns_per_point: Option<f64>,
 }
 
 /// The chosen default and why.
@@ -611,6 +627,13 @@ pub fn solve_problem(cfg: &Config, problem: &'static str, n: usize) -> ProblemRo
         reference: 0.0,
         seconds: 0.0,
         failure: None,
+        pu_error: None,
+        cond_max: None,
+        slope_jump: None,
+        patch_membrane: None,
+        patch_bending: None,
+        zero_modes: None,
+        ns_per_point: None,
     };
     let run = |row: &mut ProblemRow| -> Result<()> {
         match problem {
@@ -789,6 +812,25 @@ fn properties_row(cfg: &Config, n: usize) -> PropertyRow {
 
 fn same(a: &Config, b: &Config) -> bool {
     a.basis == b.basis && (a.offset - b.offset).abs() < 1e-12 && a.quadrature == b.quadrature
+}
+
+/// Copies each configuration's property measurements into its problem rows.
+pub fn attach_properties(report: &mut StudyReport) {
+    let fin = |x: f64| x.is_finite().then_some(x);
+    for r in report.rows.iter_mut() {
+        let p = report.properties.iter().find(|p| {
+            p.basis == r.basis && (p.offset - r.offset).abs() < 1e-12 && p.quadrature == r.quadrature && p.error.is_none()
+        });
+        if let Some(p) = p {
+            r.pu_error = fin(p.pu_error);
+            r.cond_max = p.cond_max;
+            r.slope_jump = fin(p.slope_jump);
+            r.patch_membrane = fin(p.patch_membrane);
+            r.patch_bending = fin(p.patch_bending);
+            r.zero_modes = p.zero_modes;
+            r.ns_per_point = fin(p.ns_per_point);
+        }
+    }
 }
 
 /// The default, from the evidence alone: among the configurations run over the whole mesh
