@@ -9,6 +9,9 @@
 //! * [`quadrature`]: triangle rules, composite sub-triangle rules and knot-arrangement cells.
 //! * [`linalg`]: sparsity patterns, sparse assembly, linear-constraint elimination, faer solves.
 //! * [`plate`]: the linear acid tests on the basis (plane stress, Kirchhoff plate).
+//! * [`solver`]: Newton, load stepping, arc length and displacement control on a narrow
+//!   `StaticSystem` interface (used by the shell statics).
+//! * [`study`]: the measurements that choose defaults, and benchmarks.
 
 #![allow(clippy::needless_range_loop)] // index loops read closer to the formulas in numerical kernels
 
@@ -22,6 +25,7 @@ pub mod plate;
 pub mod plot;
 pub mod quadrature;
 pub mod rng;
+pub mod solver;
 pub mod study;
 
 pub use error::{Error, Result};
