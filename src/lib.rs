@@ -21,6 +21,7 @@ pub mod mesh;
 pub mod plate;
 pub mod plot;
 pub mod quadrature;
+pub mod shell;
 pub mod study;
 
 pub use error::{Error, Result};
