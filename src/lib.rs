@@ -9,6 +9,8 @@
 //! * [`quadrature`]: triangle rules, composite sub-triangle rules and knot-arrangement cells.
 //! * [`linalg`]: sparsity patterns, sparse assembly, linear-constraint elimination, faer solves.
 //! * [`plate`]: the linear acid tests on the basis (plane stress, Kirchhoff plate).
+//! * [`shell`]: the Kirchhoff-Love shell point kernels (strains, St. Venant-Kirchhoff, energy,
+//!   internal force and analytic tangent).
 //! * [`solver`]: Newton, load stepping, arc length and displacement control on a narrow
 //!   `StaticSystem` interface (used by the shell statics).
 //! * [`study`]: the measurements that choose defaults, and benchmarks.
@@ -25,6 +27,7 @@ pub mod plate;
 pub mod plot;
 pub mod quadrature;
 pub mod rng;
+pub mod shell;
 pub mod solver;
 pub mod study;
 
