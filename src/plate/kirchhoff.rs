@@ -16,6 +16,8 @@ use crate::linalg::Assembler;
 pub enum Support {
     Clamped,
     SimplySupported,
+    /// Symmetry plane: ∂w/∂n = 0, w free.
+    Symmetry,
     Free,
 }
 
@@ -60,12 +62,12 @@ pub fn support_rows(
     let zero = |_: &Vec2| 0.0;
     let fixed: Vec<u32> = supports
         .iter()
-        .filter(|(_, s)| *s != Support::Free)
+        .filter(|(_, s)| matches!(s, Support::Clamped | Support::SimplySupported))
         .map(|(t, _)| *t)
         .collect();
     let clamped: Vec<u32> = supports
         .iter()
-        .filter(|(_, s)| *s == Support::Clamped)
+        .filter(|(_, s)| matches!(s, Support::Clamped | Support::Symmetry))
         .map(|(t, _)| *t)
         .collect();
     match method {

@@ -13,6 +13,8 @@
 pub mod element;
 pub mod kinematics;
 pub mod material;
+pub mod model;
+pub mod statics;
 #[cfg(test)]
 mod testutil;
 

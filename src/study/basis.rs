@@ -819,7 +819,10 @@ pub fn attach_properties(report: &mut StudyReport) {
     let fin = |x: f64| x.is_finite().then_some(x);
     for r in report.rows.iter_mut() {
         let p = report.properties.iter().find(|p| {
-            p.basis == r.basis && (p.offset - r.offset).abs() < 1e-12 && p.quadrature == r.quadrature && p.error.is_none()
+            p.basis == r.basis
+                && (p.offset - r.offset).abs() < 1e-12
+                && p.quadrature == r.quadrature
+                && p.error.is_none()
         });
         if let Some(p) = p {
             r.pu_error = fin(p.pu_error);

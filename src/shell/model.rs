@@ -1,0 +1,227 @@
+//! A shell discretised on a basis: reference geometry precomputed at every quadrature point,
+//! energy, internal force and tangent assembled in parallel into faer sparse storage.
+//!
+//! Unknowns are the current control points `x_a ∈ R³` (3 DOFs per node, DOF = 3a + i).
+//! The reference configuration `X_a` is fixed; forces are ∂W/∂x (internal force, no sign flip).
+
+use super::element::{point_energy, point_energy_force, point_energy_force_tangent};
+use super::kinematics::RefPoint;
+use super::material::ShellMaterial;
+use crate::basis::table::BasisTable;
+use crate::error::{Error, Result};
+use crate::linalg::{Assembler, DofPattern};
+use rayon::prelude::*;
+use std::sync::Arc;
+
+/// The discrete shell: basis table, reference points and material.
+pub struct ShellModel {
+    pub table: BasisTable,
+    pub material: ShellMaterial,
+    /// Reference control points.
+    pub x0: Vec<[f64; 3]>,
+    refs: Vec<RefPoint>,
+    pattern: Arc<DofPattern>,
+}
+
+impl ShellModel {
+    /// Precomputes the reference geometry at every quadrature point. Errors name the point of a
+    /// degenerate (or inverted-to-degenerate) mapped element.
+    pub fn new(
+        table: BasisTable,
+        x0: Vec<[f64; 3]>,
+        material: ShellMaterial,
+    ) -> Result<ShellModel> {
+        let refs: Result<Vec<RefPoint>> = (0..table.num_points())
+            .into_par_iter()
+            .map(|q| {
+                let fr = table.functions_at(q);
+                let x: Vec<[f64; 3]> = table.node[fr.clone()]
+                    .iter()
+                    .map(|&a| x0[a as usize])
+                    .collect();
+                RefPoint::new(&table.grad[fr.clone()], &table.hess[fr.clone()], &x).map_err(|e| {
+                    Error::Mesh(format!(
+                        "reference geometry at parametric point ({}, {}): {e}",
+                        table.qp_pos[q].x, table.qp_pos[q].y
+                    ))
+                })
+            })
+            .collect();
+        let pattern = Arc::new(DofPattern::new(x0.len(), 3, &table.elem_nodes)?);
+        Ok(ShellModel {
+            table,
+            material,
+            x0,
+            refs: refs?,
+            pattern,
+        })
+    }
+
+    pub fn num_nodes(&self) -> usize {
+        self.x0.len()
+    }
+    pub fn num_dofs(&self) -> usize {
+        3 * self.x0.len()
+    }
+    pub fn pattern(&self) -> &Arc<DofPattern> {
+        &self.pattern
+    }
+    pub fn reference_point(&self, q: usize) -> &RefPoint {
+        &self.refs[q]
+    }
+
+    fn gather(&self, q: usize, x: &[[f64; 3]], buf: &mut Vec<[f64; 3]>) {
+        buf.clear();
+        buf.extend(
+            self.table.node[self.table.functions_at(q)]
+                .iter()
+                .map(|&a| x[a as usize]),
+        );
+    }
+
+    /// Dead load `p` per unit reference area (N/m² in SI): `f_a = ∫ N_a p dA₀`.
+    pub fn dead_load(&self, p: [f64; 3]) -> Vec<f64> {
+        let mut f = vec![0.0; self.num_dofs()];
+        for q in 0..self.table.num_points() {
+            let w = self.table.qp_w[q] * self.refs[q].da();
+            for i in self.table.functions_at(q) {
+                let a = self.table.node[i] as usize;
+                for c in 0..3 {
+                    f[3 * a + c] += w * self.table.value[i] * p[c];
+                }
+            }
+        }
+        f
+    }
+
+    /// Strain energy W(x) = Σ_q w_q W_q dA_q.
+    pub fn energy(&self, x: &[[f64; 3]]) -> f64 {
+        (0..self.table.num_points())
+            .into_par_iter()
+            .map_init(Vec::new, |buf, q| {
+                self.gather(q, x, buf);
+                let fr = self.table.functions_at(q);
+                self.table.qp_w[q]
+                    * point_energy(
+                        &self.refs[q],
+                        &self.material,
+                        &self.table.grad[fr.clone()],
+                        &self.table.hess[fr],
+                        buf,
+                    )
+            })
+            .sum()
+    }
+
+    /// Internal force f = ∂W/∂x (length 3·nodes, overwritten); returns the energy.
+    pub fn internal_force(&self, x: &[[f64; 3]], f: &mut [f64]) -> f64 {
+        let tab = &self.table;
+        let parts: Vec<(f64, Vec<f64>)> = (0..tab.num_elements())
+            .into_par_iter()
+            .map_init(
+                || (Vec::new(), Vec::new()),
+                |(buf, fl), t| {
+                    let nloc = tab.elem_nodes[t].len();
+                    let mut fe = vec![0.0; 3 * nloc];
+                    let mut w = 0.0;
+                    for q in tab.points_of(t) {
+                        self.gather(q, x, buf);
+                        let fr = tab.functions_at(q);
+                        let k = fr.len();
+                        fl.clear();
+                        fl.resize(3 * k, 0.0);
+                        w += tab.qp_w[q]
+                            * point_energy_force(
+                                &self.refs[q],
+                                &self.material,
+                                &tab.grad[fr.clone()],
+                                &tab.hess[fr.clone()],
+                                buf,
+                                fl,
+                            );
+                        for (i, e) in fr.enumerate() {
+                            let li = tab.local[e] as usize;
+                            for c in 0..3 {
+                                fe[3 * li + c] += tab.qp_w[q] * fl[3 * i + c];
+                            }
+                        }
+                    }
+                    (w, fe)
+                },
+            )
+            .collect();
+        f.iter_mut().for_each(|v| *v = 0.0);
+        let mut energy = 0.0;
+        for (t, (w, fe)) in parts.into_iter().enumerate() {
+            energy += w;
+            for (li, &a) in tab.elem_nodes[t].iter().enumerate() {
+                for c in 0..3 {
+                    f[3 * a as usize + c] += fe[3 * li + c];
+                }
+            }
+        }
+        energy
+    }
+
+    /// Tangent K = ∂f/∂x into `asm` (zeroed first) and the internal force into `f`; returns the energy.
+    pub fn tangent(&self, x: &[[f64; 3]], asm: &mut Assembler, f: &mut [f64]) -> Result<f64> {
+        let tab = &self.table;
+        asm.zero();
+        f.iter_mut().for_each(|v| *v = 0.0);
+        let energy = std::sync::Mutex::new(0.0f64);
+        asm.try_assemble_par(
+            |t, ke, fe| {
+                let nloc = tab.elem_nodes[t].len();
+                let ndof = 3 * nloc;
+                let mut buf = Vec::new();
+                let mut fl = Vec::new();
+                let mut kl = Vec::new();
+                let mut w = 0.0;
+                for q in tab.points_of(t) {
+                    self.gather(q, x, &mut buf);
+                    let fr = tab.functions_at(q);
+                    let k = fr.len();
+                    fl.clear();
+                    fl.resize(3 * k, 0.0);
+                    kl.clear();
+                    kl.resize(9 * k * k, 0.0);
+                    let wq = tab.qp_w[q];
+                    w += wq
+                        * point_energy_force_tangent(
+                            &self.refs[q],
+                            &self.material,
+                            &tab.grad[fr.clone()],
+                            &tab.hess[fr.clone()],
+                            &buf,
+                            &mut fl,
+                            &mut kl,
+                        );
+                    let locs: Vec<usize> = fr.clone().map(|e| tab.local[e] as usize).collect();
+                    for (i, &li) in locs.iter().enumerate() {
+                        for c in 0..3 {
+                            fe[3 * li + c] += wq * fl[3 * i + c];
+                        }
+                        for (j, &lj) in locs.iter().enumerate() {
+                            for a in 0..3 {
+                                let row = (3 * li + a) * ndof + 3 * lj;
+                                let src = (3 * i + a) * 3 * k + 3 * j;
+                                for b in 0..3 {
+                                    ke[row + b] += wq * kl[src + b];
+                                }
+                            }
+                        }
+                    }
+                }
+                if !w.is_finite() {
+                    return Err(Error::Input(format!(
+                        "element {t}: non-finite strain energy (collapsed or inverted current geometry)"
+                    )));
+                }
+                *energy.lock().unwrap() += w;
+                Ok(())
+            },
+            Some(f),
+        )?;
+        Ok(energy.into_inner().unwrap())
+    }
+}

@@ -1,0 +1,139 @@
+//! Static shell problems as a [`StaticSystem`]: linear constraints eliminated exactly
+//! (`u = T ũ + u_p`), a reference load scaled by the load factor λ, and the tangent analysed
+//! symbolically once and refactorized numerically at every Newton iteration.
+//!
+//! Residual `r(ũ, λ) = Tᵀ (f_int(X + T ũ + u_p) − λ f_ref)`; dead loads only (follower pressure
+//! is not implemented yet).
+
+use super::model::ShellModel;
+use crate::error::Result;
+use crate::linalg::{Assembler, ConstraintElimination, ConstraintRow, SpdSolver};
+use crate::solver::StaticSystem;
+use std::time::{Duration, Instant};
+
+/// Wall time per stage, accumulated over a run.
+#[derive(Clone, Debug, Default, serde::Serialize)]
+pub struct StageTimes {
+    pub assembly: Duration,
+    pub factorization: Duration,
+    pub solve: Duration,
+    pub residuals: usize,
+    pub factorizations: usize,
+}
+
+pub struct ShellStatic<'a> {
+    pub model: &'a ShellModel,
+    pub elim: ConstraintElimination,
+    /// Reference load in the full DOF space.
+    pub f_ref: Vec<f64>,
+    asm: Assembler,
+    solver: Option<SpdSolver>,
+    x: Vec<[f64; 3]>,
+    f: Vec<f64>,
+    pub times: StageTimes,
+}
+
+impl<'a> ShellStatic<'a> {
+    pub fn new(
+        model: &'a ShellModel,
+        rows: &[ConstraintRow],
+        f_ref: Vec<f64>,
+    ) -> Result<ShellStatic<'a>> {
+        let n = model.num_dofs();
+        let elim = ConstraintElimination::new(n, rows)?;
+        Ok(ShellStatic {
+            model,
+            elim,
+            f_ref,
+            asm: Assembler::new(model.pattern().clone()),
+            solver: None,
+            x: model.x0.clone(),
+            f: vec![0.0; n],
+            times: StageTimes::default(),
+        })
+    }
+
+    /// Current control points for reduced coordinates `ũ`.
+    pub fn positions(&self, u: &[f64]) -> Vec<[f64; 3]> {
+        let full = self.elim.expand(u);
+        self.model
+            .x0
+            .iter()
+            .enumerate()
+            .map(|(a, x)| {
+                [
+                    x[0] + full[3 * a],
+                    x[1] + full[3 * a + 1],
+                    x[2] + full[3 * a + 2],
+                ]
+            })
+            .collect()
+    }
+
+    fn set_positions(&mut self, u: &[f64]) {
+        let full = self.elim.expand(u);
+        for (a, x) in self.model.x0.iter().enumerate() {
+            self.x[a] = [
+                x[0] + full[3 * a],
+                x[1] + full[3 * a + 1],
+                x[2] + full[3 * a + 2],
+            ];
+        }
+    }
+}
+
+impl StaticSystem for ShellStatic<'_> {
+    fn dim(&self) -> usize {
+        self.elim.num_reduced()
+    }
+    fn residual(&mut self, u: &[f64], lambda: f64, r: &mut [f64]) -> Result<()> {
+        let t0 = Instant::now();
+        self.set_positions(u);
+        let e = self.model.internal_force(&self.x, &mut self.f);
+        if !e.is_finite() {
+            return Err(crate::Error::Input(
+                "non-finite strain energy: the current geometry has collapsed".into(),
+            ));
+        }
+        for (fi, fr) in self.f.iter_mut().zip(&self.f_ref) {
+            *fi -= lambda * fr;
+        }
+        let red = self.elim.reduce_vector(&self.f);
+        r.copy_from_slice(&red);
+        self.times.assembly += t0.elapsed();
+        self.times.residuals += 1;
+        Ok(())
+    }
+    fn load_vector(&mut self, _u: &[f64], out: &mut [f64]) -> Result<()> {
+        let red = self.elim.reduce_vector(&self.f_ref);
+        out.copy_from_slice(&red);
+        Ok(())
+    }
+    fn factor_tangent(&mut self, u: &[f64], _lambda: f64) -> Result<()> {
+        let t0 = Instant::now();
+        self.set_positions(u);
+        let mut f = std::mem::take(&mut self.f);
+        self.model.tangent(&self.x, &mut self.asm, &mut f)?;
+        self.f = f;
+        let kr = self.elim.reduce_matrix(self.asm.matrix())?;
+        self.times.assembly += t0.elapsed();
+        let t1 = Instant::now();
+        match &mut self.solver {
+            Some(s) => s.factorize(kr.as_ref())?,
+            None => self.solver = Some(SpdSolver::from_matrix(kr.as_ref())?),
+        }
+        self.times.factorization += t1.elapsed();
+        self.times.factorizations += 1;
+        Ok(())
+    }
+    fn solve(&mut self, b: &mut [f64]) -> Result<()> {
+        let t0 = Instant::now();
+        let s = self
+            .solver
+            .as_ref()
+            .ok_or_else(|| crate::Error::Linalg("solve before factorization".into()))?;
+        s.solve_in_place(b)?;
+        self.times.solve += t0.elapsed();
+        Ok(())
+    }
+}

@@ -1,0 +1,149 @@
+//! The nonlinear shell on the clamped square plate (paper §5.2, benchmarks.md §2): the small-load
+//! limit equals the independently assembled linear Kirchhoff plate, and the large-deflection
+//! response stiffens below the linear line towards the reference w/h = 2.2507 at q̄ = 375.
+use rkdms::basis::dms::Dms;
+use rkdms::basis::knots::KnotParams;
+use rkdms::basis::table::BasisTable;
+use rkdms::basis::{Basis, evaluate};
+use rkdms::constraints::{EdgePoints, EdgeQuantity, edge_rows};
+use rkdms::geom::Vec2;
+use rkdms::mesh::generate::{Diagonal, rectangle};
+use rkdms::plate::kirchhoff::{self, BcMethod, Support};
+use rkdms::quadrature::Rule;
+use rkdms::shell::ShellMaterial;
+use rkdms::shell::model::ShellModel;
+use rkdms::shell::statics::ShellStatic;
+use rkdms::solver::{LoadStepping, NewtonParams, StaticSystem, newton};
+
+const A: f64 = 10.0; // half side; quarter plate [0, a]²
+const QBAR_PER_Q: f64 = 1e4; // q̄ = q a⁴ / (D h) with D = h = 1
+
+struct Setup {
+    dms: Dms,
+    model: ShellModel,
+    rows: Vec<rkdms::linalg::ConstraintRow>,
+}
+
+fn setup(n: usize, rule: &str) -> Setup {
+    let mesh = rectangle(n, n, 0.0, 0.0, A, A, Diagonal::Slash).unwrap();
+    let dms = Dms::new(mesh.clone(), &KnotParams::default()).unwrap();
+    let table = BasisTable::build(&dms, None, &rule.parse::<Rule>().unwrap()).unwrap();
+    let cx = dms.quasi_interpolate(&|p: &Vec2| (p.x, [1.0, 0.0], [0.0; 3]));
+    let cy = dms.quasi_interpolate(&|p: &Vec2| (p.y, [0.0, 1.0], [0.0; 3]));
+    let x0: Vec<[f64; 3]> = cx.iter().zip(&cy).map(|(x, y)| [*x, *y, 0.0]).collect();
+    let model = ShellModel::new(table, x0, ShellMaterial::new(12.0, 0.0, 1.0).unwrap()).unwrap();
+    let m = dms.mesh();
+    let (bottom, right, top, left) = (
+        m.tag_id("bottom").unwrap(),
+        m.tag_id("right").unwrap(),
+        m.tag_id("top").unwrap(),
+        m.tag_id("left").unwrap(),
+    );
+    let pts = EdgePoints::for_basis(&dms);
+    let zero = |_: &Vec2| 0.0;
+    let mut rows = Vec::new();
+    for c in 0..3 {
+        rows.extend(
+            edge_rows(&dms, &[right, top], EdgeQuantity::Value, c, 3, &zero, &pts).unwrap(),
+        );
+    }
+    rows.extend(
+        edge_rows(
+            &dms,
+            &[right, top, bottom, left],
+            EdgeQuantity::NormalSlope,
+            2,
+            3,
+            &zero,
+            &pts,
+        )
+        .unwrap(),
+    );
+    rows.extend(edge_rows(&dms, &[left], EdgeQuantity::Value, 0, 3, &zero, &pts).unwrap());
+    rows.extend(edge_rows(&dms, &[bottom], EdgeQuantity::Value, 1, 3, &zero, &pts).unwrap());
+    Setup { dms, model, rows }
+}
+
+fn centre_w(s: &Setup, sys: &ShellStatic, u: &[f64]) -> f64 {
+    let x = sys.positions(u);
+    let cz: Vec<f64> = x.iter().map(|p| p[2]).collect();
+    evaluate(&s.dms, &cz, &Vec2::new(0.0, 0.0)).unwrap().0
+}
+
+#[test]
+fn small_load_limit_equals_the_linear_plate() {
+    let s = setup(6, "cells-deg4");
+    let qbar = 1e-3;
+    let q = qbar / QBAR_PER_Q;
+    let f = s.model.dead_load([0.0, 0.0, 1.0]);
+    let mut sys = ShellStatic::new(&s.model, &s.rows, f).unwrap();
+    let mut u = vec![0.0; sys.dim()];
+    let rep = newton(&mut sys, &mut u, q, &NewtonParams::default()).unwrap();
+    assert!(rep.converged, "{rep:?}");
+    let w_shell = centre_w(&s, &sys, &u);
+    // The linear plate with the same basis and quadrature, assembled by the plate module.
+    let m = s.dms.mesh();
+    let tag = |n: &str| m.tag_id(n).unwrap();
+    let supports = [
+        (tag("right"), Support::Clamped),
+        (tag("top"), Support::Clamped),
+        (tag("left"), Support::Symmetry),
+        (tag("bottom"), Support::Symmetry),
+    ];
+    let (c, _) = kirchhoff::solve(
+        &s.dms,
+        &s.model.table,
+        1.0,
+        0.0,
+        &supports,
+        BcMethod::Trace,
+        &|_| q,
+    )
+    .unwrap();
+    let w_plate = evaluate(&s.dms, &c, &Vec2::new(0.0, 0.0)).unwrap().0;
+    assert!(
+        (w_shell / w_plate - 1.0).abs() < 1e-5,
+        "shell {w_shell:e} vs plate {w_plate:e}"
+    );
+    // And both near the Timoshenko slope w/h = 0.020245 q̄: measured 0.01866 on this 6×6×2
+    // quarter (−7.8 %, the coarse-mesh stiffness of the basis study; 16×16 full plate: −3.9 %).
+    assert!(
+        (w_plate / qbar / 0.020245 - 1.0).abs() < 0.1,
+        "w/h per q̄ = {}",
+        w_plate / qbar
+    );
+}
+
+#[test]
+fn large_deflection_stiffens_below_the_linear_line() {
+    let s = setup(6, "cells-deg4");
+    let f = s.model.dead_load([0.0, 0.0, 1.0 / QBAR_PER_Q]);
+    let mut sys = ShellStatic::new(&s.model, &s.rows, f).unwrap();
+    let stepping = LoadStepping {
+        lambda_end: 375.0,
+        initial_increment: 25.0,
+        max_increment: 100.0,
+        ..Default::default()
+    };
+    let mut pts = Vec::new();
+    let path = stepping.run(&mut sys, &NewtonParams::default(), |p| {
+        pts.push((p.lambda, p.u.clone()));
+        std::ops::ControlFlow::Continue(())
+    });
+    path.map_err(|e| e.reason.clone()).unwrap();
+    let mut last = 0.0;
+    for (qbar, u) in &pts {
+        if *qbar <= 0.0 {
+            continue;
+        }
+        let w = centre_w(&s, &sys, u);
+        assert!(
+            w < 0.020245 * qbar * 1.05 && w > last,
+            "q̄ = {qbar}: w/h = {w}"
+        );
+        last = w;
+    }
+    // Reference 2.2507 (ABAQUS 1600 S4R, paper Fig. 18); a 6×6 quarter is coarse: within 5 %.
+    assert!((last / 2.2507 - 1.0).abs() < 0.05, "w/h at q̄ = 375: {last}");
+    eprintln!("w/h at q̄ = 375 on a 6×6×2 quarter: {last:.4} (reference 2.2507)");
+}
