@@ -18,6 +18,7 @@
 #![allow(clippy::needless_range_loop)] // index loops read closer to the formulas in numerical kernels
 
 pub mod basis;
+pub mod cases;
 pub mod constraints;
 pub mod error;
 pub mod geom;

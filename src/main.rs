@@ -21,6 +21,26 @@ enum Command {
         #[command(subcommand)]
         what: Study,
     },
+    /// The paper's benchmark cases with the reference values beside ours.
+    Paper {
+        /// Case: clamped-plate (the others follow with issue 3).
+        case: String,
+        /// Print one JSON object on stdout.
+        #[arg(long)]
+        json: bool,
+        /// Load step in the case's load unit (q̄ for the clamped plate).
+        #[arg(long, default_value_t = 25.0)]
+        step: f64,
+        /// Quadrature rule (default: the study's choice).
+        #[arg(long)]
+        quadrature: Option<String>,
+        /// Knot offset ρ (default: the study's choice).
+        #[arg(long)]
+        offset: Option<f64>,
+        /// Only these meshes (comma-separated, e.g. I,II).
+        #[arg(long)]
+        meshes: Option<String>,
+    },
     /// Benchmarks that print times and ratios.
     Bench {
         #[command(subcommand)]
@@ -78,6 +98,7 @@ fn main() -> ExitCode {
         Command::Bench {
             what: Bench::Basis { n, reps, json },
         } => bench_basis(n, reps, json),
+        Command::Paper { case, json, step, quadrature, offset, meshes } => paper(&case, json, step, quadrature, offset, meshes),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -152,4 +173,42 @@ fn bench_basis(n: usize, reps: usize, json: bool) -> rkdms::Result<()> {
         println!("{}", serde_json::to_string(&rows).expect("rows serialize"));
     }
     Ok(())
+}
+
+fn paper(
+    case: &str,
+    json: bool,
+    step: f64,
+    quadrature: Option<String>,
+    offset: Option<f64>,
+    meshes: Option<String>,
+) -> rkdms::Result<()> {
+    let rule: rkdms::quadrature::Rule = match quadrature {
+        Some(q) => q.parse()?,
+        None => Default::default(),
+    };
+    let knots = rkdms::basis::knots::KnotParams { offset: offset.unwrap_or(rkdms::basis::knots::KnotParams::default().offset), ..Default::default() };
+    let meshes: Option<Vec<String>> = meshes.map(|m| m.split(',').map(|s| s.trim().to_string()).collect());
+    if !(step.is_finite() && step > 0.0) {
+        return Err(rkdms::Error::Input(format!("--step must be positive, got {step}")));
+    }
+    match case {
+        "clamped-plate" => {
+            use rkdms::cases::clamped_plate::*;
+            let rows = run_paper(step, &knots, &rule, meshes.as_deref(), &mut |l| eprintln!("{l}"))?;
+            if json {
+                println!("{}", serde_json::json!({ "case": case, "reference_final_w_over_h": W_FINAL_REF, "rows": rows }));
+            } else {
+                println!("| mesh | DOFs | q̄ | w/h (ours) | linear w/h | Newton its |\n|---|---|---|---|---|---|");
+                for r in &rows {
+                    println!("| {} | {} | {} | {:.4} | {:.4} | {} |", r.mesh, r.dofs, r.load, r.w_over_h, r.linear_w_over_h, r.newton_iterations);
+                }
+                println!("reference at q̄ = {QBAR_FINAL}: w/h = {W_FINAL_REF} (ABAQUS 1600 S4R, paper Fig. 18)");
+            }
+            Ok(())
+        }
+        other => Err(rkdms::Error::Input(format!(
+            "unknown paper case '{other}': implemented: clamped-plate (plate-hole, pull-out-cylinder, hemisphere-hole, hemisphere-rect, hemisphere-tri follow)"
+        ))),
+    }
 }

@@ -1,0 +1,2 @@
+//! The paper's benchmark cases (`rkdms paper CASE`), each with its reference values beside ours.
+pub mod clamped_plate;
