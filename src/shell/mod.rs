@@ -11,6 +11,7 @@
 //! documented at the top of each file.
 
 pub mod element;
+pub mod geometry;
 pub mod kinematics;
 pub mod material;
 #[cfg(test)]
