@@ -543,12 +543,43 @@ mod tests {
     }
 
     #[test]
+    fn l2_plane_exact_and_cylinder_converges() {
+        let plane = Plane {
+            origin: [0.3, 0.1, -1.0],
+            scale: 1.7,
+        };
+        let cyl = Cylinder { radius: 1.0 };
+        let dom = (0.0, 0.0, FRAC_PI_2, 1.0);
+        let pts = grid(dom.0, dom.1, dom.2, dom.3, 23);
+        let mut errs = vec![];
+        for n in [4, 8] {
+            let mesh = rectangle(n, n, dom.0, dom.1, dom.2, dom.3, Diagonal::Slash).unwrap();
+            let dms = Dms::new(mesh, &KnotParams::default()).unwrap();
+            let table = BasisTable::build(&dms, None, &rule()).unwrap();
+            let cp = control_points_l2(&dms, &table, &plane).unwrap();
+            let e = max_position_error(&dms, &cp, &plane, &pts);
+            assert!(e < 1e-10, "plane L2 {e}");
+            let cp = control_points_l2(&dms, &table, &cyl).unwrap();
+            let a = discrete_area(&table, &cp);
+            errs.push((
+                max_position_error(&dms, &cp, &cyl, &pts),
+                (a - FRAC_PI_2).abs() / FRAC_PI_2,
+            ));
+        }
+        eprintln!("cylinder L2: (pos err, area rel err) {errs:?}");
+        assert!(errs[0].0 / errs[1].0 > 6.0, "{errs:?}");
+        assert!(errs[1].1 < errs[0].1, "{errs:?}");
+    }
+
+    #[test]
     fn l2_octant_area_converges() {
         let r = 0.5;
         let oct = Octant { radius: r };
-        let mut prev = f64::INFINITY;
-        for n in [2, 4] {
-            let mesh = triangle_domain(n, oct.side(), TriangleSplit::ThreeQuads).unwrap();
+        let side = oct.side();
+        let exact = [[0.0, 0.0, r], [r, 0.0, 0.0], [0.0, r, 0.0]];
+        let (mut prev_area, mut prev_corner) = (f64::INFINITY, f64::INFINITY);
+        for n in [2, 4, 8] {
+            let mesh = triangle_domain(n, side, TriangleSplit::ThreeQuads).unwrap();
             let dms = Dms::new(mesh, &KnotParams::default()).unwrap();
             let table = BasisTable::build(&dms, None, &rule()).unwrap();
             let cp = control_points_l2(&dms, &table, &oct).unwrap();
@@ -558,22 +589,35 @@ mod tests {
             // corners of the discrete surface
             let c = components(&cp);
             let at = |p: Vec2| [0, 1, 2].map(|k| evaluate(&dms, &c[k], &p).unwrap().0);
-            let side = oct.side();
             let corners = [
                 at(Vec2::new(0.0, 0.0)),
                 at(Vec2::new(side, 0.0)),
                 at(Vec2::new(side, side)),
             ];
-            eprintln!("octant L2 n = {n}: area {a:.6} rel err {rel:.3e}; corners {corners:?}");
-            assert!(corners.iter().flatten().all(|x| x.is_finite()));
-            assert!(rel < prev, "n = {n}: {rel} !< {prev}");
-            if n == 4 {
-                assert!(rel < 0.01, "{rel}");
-            }
-            prev = rel;
+            let corner_err = (0..3)
+                .flat_map(|i| (0..3).map(move |k| (i, k)))
+                .map(|(i, k)| (corners[i][k] - exact[i][k]).abs())
+                .fold(0.0, f64::max);
             // the QI is finite too (not recommended at the pole)
             let qi = control_points_qi(&dms, &oct);
             assert!(qi.iter().flatten().all(|x| x.is_finite()));
+            let a_qi = discrete_area(&table, &qi);
+            let rel_qi = (a_qi - oct.area()).abs() / oct.area();
+            eprintln!(
+                "octant n = {n}: L2 area {a:.6} rel err {rel:.3e}, max corner err / R {:.3e}; \
+                 QI area rel err {rel_qi:.3e}",
+                corner_err / r
+            );
+            assert!(rel < prev_area, "n = {n}: {rel} !< {prev_area}");
+            assert!(
+                corner_err < prev_corner,
+                "n = {n}: {corner_err} !< {prev_corner}"
+            );
+            if n >= 4 {
+                assert!(rel < 0.01, "{rel}");
+                assert!(corner_err < 0.01 * r, "{corner_err}");
+            }
+            (prev_area, prev_corner) = (rel, corner_err);
         }
     }
 }
