@@ -40,6 +40,9 @@ enum Command {
         /// Only these meshes (comma-separated, e.g. I,II).
         #[arg(long)]
         meshes: Option<String>,
+        /// Pressure follows the deformed normal (default: dead load).
+        #[arg(long)]
+        follower: bool,
     },
     /// Benchmarks that print times and ratios.
     Bench {
@@ -98,7 +101,15 @@ fn main() -> ExitCode {
         Command::Bench {
             what: Bench::Basis { n, reps, json },
         } => bench_basis(n, reps, json),
-        Command::Paper { case, json, step, quadrature, offset, meshes } => paper(&case, json, step, quadrature, offset, meshes),
+        Command::Paper {
+            case,
+            json,
+            step,
+            quadrature,
+            offset,
+            meshes,
+            follower,
+        } => paper(&case, json, step, quadrature, offset, meshes, follower),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -182,28 +193,47 @@ fn paper(
     quadrature: Option<String>,
     offset: Option<f64>,
     meshes: Option<String>,
+    follower: bool,
 ) -> rkdms::Result<()> {
     let rule: rkdms::quadrature::Rule = match quadrature {
         Some(q) => q.parse()?,
         None => Default::default(),
     };
-    let knots = rkdms::basis::knots::KnotParams { offset: offset.unwrap_or(rkdms::basis::knots::KnotParams::default().offset), ..Default::default() };
-    let meshes: Option<Vec<String>> = meshes.map(|m| m.split(',').map(|s| s.trim().to_string()).collect());
+    let knots = rkdms::basis::knots::KnotParams {
+        offset: offset.unwrap_or(rkdms::basis::knots::KnotParams::default().offset),
+        ..Default::default()
+    };
+    let meshes: Option<Vec<String>> =
+        meshes.map(|m| m.split(',').map(|s| s.trim().to_string()).collect());
     if !(step.is_finite() && step > 0.0) {
-        return Err(rkdms::Error::Input(format!("--step must be positive, got {step}")));
+        return Err(rkdms::Error::Input(format!(
+            "--step must be positive, got {step}"
+        )));
     }
     match case {
         "clamped-plate" => {
             use rkdms::cases::clamped_plate::*;
-            let rows = run_paper(step, &knots, &rule, meshes.as_deref(), &mut |l| eprintln!("{l}"))?;
+            let rows = run_paper(step, &knots, &rule, meshes.as_deref(), follower, &mut |l| {
+                eprintln!("{l}")
+            })?;
             if json {
-                println!("{}", serde_json::json!({ "case": case, "reference_final_w_over_h": W_FINAL_REF, "rows": rows }));
+                println!(
+                    "{}",
+                    serde_json::json!({ "case": case, "reference_final_w_over_h": W_FINAL_REF, "rows": rows })
+                );
             } else {
-                println!("| mesh | DOFs | q̄ | w/h (ours) | linear w/h | Newton its |\n|---|---|---|---|---|---|");
+                println!(
+                    "| mesh | DOFs | q̄ | w/h (ours) | linear w/h | Newton its |\n|---|---|---|---|---|---|"
+                );
                 for r in &rows {
-                    println!("| {} | {} | {} | {:.4} | {:.4} | {} |", r.mesh, r.dofs, r.load, r.w_over_h, r.linear_w_over_h, r.newton_iterations);
+                    println!(
+                        "| {} | {} | {} | {:.4} | {:.4} | {} |",
+                        r.mesh, r.dofs, r.load, r.w_over_h, r.linear_w_over_h, r.newton_iterations
+                    );
                 }
-                println!("reference at q̄ = {QBAR_FINAL}: w/h = {W_FINAL_REF} (ABAQUS 1600 S4R, paper Fig. 18)");
+                println!(
+                    "reference at q̄ = {QBAR_FINAL}: w/h = {W_FINAL_REF} (ABAQUS 1600 S4R, paper Fig. 18)"
+                );
             }
             Ok(())
         }

@@ -147,3 +147,16 @@ fn large_deflection_stiffens_below_the_linear_line() {
     assert!((last / 2.2507 - 1.0).abs() < 0.05, "w/h at q̄ = 375: {last}");
     eprintln!("w/h at q̄ = 375 on a 6×6×2 quarter: {last:.4} (reference 2.2507)");
 }
+
+#[test]
+fn follower_pressure_deflects_more_than_dead_load() {
+    use rkdms::cases::clamped_plate::ClampedPlate;
+    let plate = ClampedPlate::new(4, &KnotParams::default(), &Rule::default()).unwrap();
+    let (dead, _) = plate.run(300.0, 100.0, false).unwrap();
+    let (follow, _) = plate.run(300.0, 100.0, true).unwrap();
+    let (wd, wf) = (dead.last().unwrap().1, follow.last().unwrap().1);
+    // At small load both agree (the normal is still vertical) ...
+    assert!((dead[1].1 / follow[1].1 - 1.0).abs() < 0.02, "{} vs {}", dead[1].1, follow[1].1);
+    // ... at large deflection the follower load, tilted outwards, deflects the centre more.
+    assert!(wf > wd && wf < 1.05 * wd, "dead {wd}, follower {wf}");
+}

@@ -43,6 +43,9 @@ pub struct Row {
     pub newton_iterations: usize,
 }
 
+/// Converged load levels as (q̄, w/h at the centre, Newton iterations).
+pub type LoadPath = Vec<(f64, f64, usize)>;
+
 /// The discretised quarter plate on an n × n × 2 mesh.
 pub struct ClampedPlate {
     pub basis: Dms,
@@ -60,27 +63,80 @@ impl ClampedPlate {
         let x0 = cx.iter().zip(&cy).map(|(x, y)| [*x, *y, 0.0]).collect();
         let model = ShellModel::new(table, x0, ShellMaterial::new(12.0, 0.0, 1.0)?)?;
         let m = basis.mesh();
-        let tag = |s: &str| m.tag_id(s).ok_or_else(|| Error::Mesh(format!("no boundary tag '{s}'")));
+        let tag = |s: &str| {
+            m.tag_id(s)
+                .ok_or_else(|| Error::Mesh(format!("no boundary tag '{s}'")))
+        };
         let (bottom, right, top, left) = (tag("bottom")?, tag("right")?, tag("top")?, tag("left")?);
         let pts = EdgePoints::for_basis(&basis);
         let zero = |_: &Vec2| 0.0;
         let mut rows = Vec::new();
         for c in 0..3 {
-            rows.extend(edge_rows(&basis, &[right, top], EdgeQuantity::Value, c, 3, &zero, &pts)?);
+            rows.extend(edge_rows(
+                &basis,
+                &[right, top],
+                EdgeQuantity::Value,
+                c,
+                3,
+                &zero,
+                &pts,
+            )?);
         }
-        rows.extend(edge_rows(&basis, &[right, top, bottom, left], EdgeQuantity::NormalSlope, 2, 3, &zero, &pts)?);
-        rows.extend(edge_rows(&basis, &[left], EdgeQuantity::Value, 0, 3, &zero, &pts)?);
-        rows.extend(edge_rows(&basis, &[bottom], EdgeQuantity::Value, 1, 3, &zero, &pts)?);
+        rows.extend(edge_rows(
+            &basis,
+            &[right, top, bottom, left],
+            EdgeQuantity::NormalSlope,
+            2,
+            3,
+            &zero,
+            &pts,
+        )?);
+        rows.extend(edge_rows(
+            &basis,
+            &[left],
+            EdgeQuantity::Value,
+            0,
+            3,
+            &zero,
+            &pts,
+        )?);
+        rows.extend(edge_rows(
+            &basis,
+            &[bottom],
+            EdgeQuantity::Value,
+            1,
+            3,
+            &zero,
+            &pts,
+        )?);
         Ok(ClampedPlate { basis, model, rows })
     }
 
     /// Runs the load path 0 → q̄_end in steps of `step` (with automatic cutting) and returns
     /// (q̄, w/h, Newton iterations) at every converged load level.
-    pub fn run(&self, qbar_end: f64, step: f64) -> Result<(Vec<(f64, f64, usize)>, crate::shell::statics::StageTimes)> {
-        let f = self.model.dead_load([0.0, 0.0, 1.0 / QBAR_PER_Q]);
+    /// `follower`: the pressure follows the current normal instead of staying vertical (dead).
+    pub fn run(
+        &self,
+        qbar_end: f64,
+        step: f64,
+        follower: bool,
+    ) -> Result<(LoadPath, crate::shell::statics::StageTimes)> {
+        let n = self.model.num_dofs();
+        let f = if follower {
+            vec![0.0; n]
+        } else {
+            self.model.dead_load([0.0, 0.0, 1.0 / QBAR_PER_Q])
+        };
         let mut sys = ShellStatic::new(&self.model, &self.rows, f)?;
-        let stepping =
-            LoadStepping { lambda_end: qbar_end, initial_increment: step, max_increment: step, ..Default::default() };
+        if follower {
+            sys.follower_pressure = 1.0 / QBAR_PER_Q;
+        }
+        let stepping = LoadStepping {
+            lambda_end: qbar_end,
+            initial_increment: step,
+            max_increment: step,
+            ..Default::default()
+        };
         let mut out = Vec::new();
         let mut err = None;
         let res = stepping.run(&mut sys, &NewtonParams::default(), |p| {
@@ -88,7 +144,10 @@ impl ClampedPlate {
             std::ops::ControlFlow::Continue(())
         });
         if let Err(e) = res {
-            err = Some(format!("load path failed at step {}: {:?} (last converged q̄ = {})", e.step, e.reason, e.last_converged.lambda));
+            err = Some(format!(
+                "load path failed at step {}: {:?} (last converged q̄ = {})",
+                e.step, e.reason, e.last_converged.lambda
+            ));
         }
         if let Some(e) = err {
             return Err(Error::Input(e));
@@ -98,7 +157,11 @@ impl ClampedPlate {
         for (qbar, u, it) in out {
             let x = sys.positions(&u);
             let cz: Vec<f64> = x.iter().map(|p| p[2]).collect();
-            rows.push((qbar, evaluate(&self.basis, &cz, &Vec2::new(0.0, 0.0))?.0, it));
+            rows.push((
+                qbar,
+                evaluate(&self.basis, &cz, &Vec2::new(0.0, 0.0))?.0,
+                it,
+            ));
         }
         Ok((rows, sys.times.clone()))
     }
@@ -110,6 +173,7 @@ pub fn run_paper(
     knots: &KnotParams,
     rule: &Rule,
     only: Option<&[String]>,
+    follower: bool,
     progress: &mut dyn FnMut(&str),
 ) -> Result<Vec<Row>> {
     let mut rows = Vec::new();
@@ -119,7 +183,7 @@ pub fn run_paper(
         }
         let t0 = Instant::now();
         let plate = ClampedPlate::new(n, knots, rule)?;
-        let (path, times) = plate.run(QBAR_FINAL, step)?;
+        let (path, times) = plate.run(QBAR_FINAL, step, follower)?;
         let secs = t0.elapsed().as_secs_f64();
         for (qbar, w, it) in path {
             rows.push(Row {

@@ -94,6 +94,39 @@ impl ShellModel {
         f
     }
 
+    /// Follower pressure `p` (per unit current area, along the current normal a₁ × a₂ direction):
+    /// `f_a = ∫ p N_a (a₁ × a₂) dξ dη`. Its load stiffness is not assembled (the Newton
+    /// iteration then converges linearly instead of quadratically).
+    pub fn follower_pressure(&self, x: &[[f64; 3]], p: f64) -> Vec<f64> {
+        let mut f = vec![0.0; self.num_dofs()];
+        let mut buf = Vec::new();
+        for q in 0..self.table.num_points() {
+            self.gather(q, x, &mut buf);
+            let fr = self.table.functions_at(q);
+            let (mut a1, mut a2) = ([0.0; 3], [0.0; 3]);
+            for (i, e) in fr.clone().enumerate() {
+                let g = self.table.grad[e];
+                for c in 0..3 {
+                    a1[c] += g[0] * buf[i][c];
+                    a2[c] += g[1] * buf[i][c];
+                }
+            }
+            let n = [
+                a1[1] * a2[2] - a1[2] * a2[1],
+                a1[2] * a2[0] - a1[0] * a2[2],
+                a1[0] * a2[1] - a1[1] * a2[0],
+            ];
+            let w = self.table.qp_w[q] * p;
+            for e in fr {
+                let a = self.table.node[e] as usize;
+                for c in 0..3 {
+                    f[3 * a + c] += w * self.table.value[e] * n[c];
+                }
+            }
+        }
+        f
+    }
+
     /// Strain energy W(x) = Σ_q w_q W_q dA_q.
     pub fn energy(&self, x: &[[f64; 3]]) -> f64 {
         (0..self.table.num_points())

@@ -26,6 +26,8 @@ pub struct ShellStatic<'a> {
     pub elim: ConstraintElimination,
     /// Reference load in the full DOF space.
     pub f_ref: Vec<f64>,
+    /// Follower pressure per unit λ (added to the reference load along the current normal).
+    pub follower_pressure: f64,
     asm: Assembler,
     solver: Option<SpdSolver>,
     x: Vec<[f64; 3]>,
@@ -45,6 +47,7 @@ impl<'a> ShellStatic<'a> {
             model,
             elim,
             f_ref,
+            follower_pressure: 0.0,
             asm: Assembler::new(model.pattern().clone()),
             solver: None,
             x: model.x0.clone(),
@@ -98,14 +101,30 @@ impl StaticSystem for ShellStatic<'_> {
         for (fi, fr) in self.f.iter_mut().zip(&self.f_ref) {
             *fi -= lambda * fr;
         }
+        if self.follower_pressure != 0.0 {
+            let fp = self
+                .model
+                .follower_pressure(&self.x, self.follower_pressure);
+            for (fi, fr) in self.f.iter_mut().zip(&fp) {
+                *fi -= lambda * fr;
+            }
+        }
         let red = self.elim.reduce_vector(&self.f);
         r.copy_from_slice(&red);
         self.times.assembly += t0.elapsed();
         self.times.residuals += 1;
         Ok(())
     }
-    fn load_vector(&mut self, _u: &[f64], out: &mut [f64]) -> Result<()> {
-        let red = self.elim.reduce_vector(&self.f_ref);
+    fn load_vector(&mut self, u: &[f64], out: &mut [f64]) -> Result<()> {
+        let mut f = self.f_ref.clone();
+        if self.follower_pressure != 0.0 {
+            self.set_positions(u);
+            let fp = self
+                .model
+                .follower_pressure(&self.x, self.follower_pressure);
+            f.iter_mut().zip(&fp).for_each(|(a, b)| *a += b);
+        }
+        let red = self.elim.reduce_vector(&f);
         out.copy_from_slice(&red);
         Ok(())
     }
