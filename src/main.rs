@@ -43,6 +43,9 @@ enum Command {
         /// Pressure follows the deformed normal (default: dead load).
         #[arg(long)]
         follower: bool,
+        /// Final load (default: the paper's, q̄ = 375 for the clamped plate).
+        #[arg(long)]
+        final_load: Option<f64>,
     },
     /// Benchmarks that print times and ratios.
     Bench {
@@ -109,7 +112,10 @@ fn main() -> ExitCode {
             offset,
             meshes,
             follower,
-        } => paper(&case, json, step, quadrature, offset, meshes, follower),
+            final_load,
+        } => paper(
+            &case, json, step, quadrature, offset, meshes, follower, final_load,
+        ),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -194,6 +200,7 @@ fn paper(
     offset: Option<f64>,
     meshes: Option<String>,
     follower: bool,
+    final_load: Option<f64>,
 ) -> rkdms::Result<()> {
     let rule: rkdms::quadrature::Rule = match quadrature {
         Some(q) => q.parse()?,
@@ -213,9 +220,15 @@ fn paper(
     match case {
         "clamped-plate" => {
             use rkdms::cases::clamped_plate::*;
-            let rows = run_paper(step, &knots, &rule, meshes.as_deref(), follower, &mut |l| {
-                eprintln!("{l}")
-            })?;
+            let rows = run_paper(
+                final_load.unwrap_or(QBAR_FINAL),
+                step,
+                &knots,
+                &rule,
+                meshes.as_deref(),
+                follower,
+                &mut |l| eprintln!("{l}"),
+            )?;
             if json {
                 println!(
                     "{}",

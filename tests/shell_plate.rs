@@ -156,7 +156,12 @@ fn follower_pressure_deflects_more_than_dead_load() {
     let (follow, _) = plate.run(300.0, 100.0, true).unwrap();
     let (wd, wf) = (dead.last().unwrap().1, follow.last().unwrap().1);
     // At small load both agree (the normal is still vertical) ...
-    assert!((dead[1].1 / follow[1].1 - 1.0).abs() < 0.02, "{} vs {}", dead[1].1, follow[1].1);
+    assert!(
+        (dead[1].1 / follow[1].1 - 1.0).abs() < 0.02,
+        "{} vs {}",
+        dead[1].1,
+        follow[1].1
+    );
     // ... at large deflection the follower load, tilted outwards, deflects the centre more.
     assert!(wf > wd && wf < 1.05 * wd, "dead {wd}, follower {wf}");
 }

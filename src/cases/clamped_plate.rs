@@ -169,6 +169,7 @@ impl ClampedPlate {
 
 /// The paper's mesh sequence I–III with the default basis; rows ordered by mesh then load.
 pub fn run_paper(
+    qbar_end: f64,
     step: f64,
     knots: &KnotParams,
     rule: &Rule,
@@ -183,7 +184,7 @@ pub fn run_paper(
         }
         let t0 = Instant::now();
         let plate = ClampedPlate::new(n, knots, rule)?;
-        let (path, times) = plate.run(QBAR_FINAL, step, follower)?;
+        let (path, times) = plate.run(qbar_end, step.min(qbar_end), follower)?;
         let secs = t0.elapsed().as_secs_f64();
         for (qbar, w, it) in path {
             rows.push(Row {
@@ -198,13 +199,24 @@ pub fn run_paper(
             });
         }
         let Some(last) = rows.last() else { continue };
+        let reference = if (last.load - QBAR_FINAL).abs() < 1e-9 {
+            format!(
+                "reference {W_FINAL_REF}, {:+.2} %",
+                100.0 * (last.w_over_h / W_FINAL_REF - 1.0)
+            )
+        } else {
+            format!(
+                "w/h per q̄ {:.6}, linear Kirchhoff slope {LINEAR_SLOPE}, {:+.2} %",
+                last.w_over_h / last.load,
+                100.0 * (last.w_over_h / last.load / LINEAR_SLOPE - 1.0)
+            )
+        };
         progress(&format!(
-            "mesh {name:<3} ({} nodes, {} DOFs): w/h at q̄ = {} is {:.4} (reference {W_FINAL_REF}, {:+.2} %), {:.1} s (assembly {:.1} s, factorization {:.1} s, solve {:.2} s, {} factorizations)",
+            "mesh {name:<3} ({} nodes, {} DOFs): w/h at q̄ = {} is {:.4} ({reference}), {:.1} s (assembly {:.1} s, factorization {:.1} s, solve {:.2} s, {} factorizations)",
             plate.model.num_nodes(),
             plate.model.num_dofs(),
             last.load,
             last.w_over_h,
-            100.0 * (last.w_over_h / W_FINAL_REF - 1.0),
             secs,
             times.assembly.as_secs_f64(),
             times.factorization.as_secs_f64(),
