@@ -165,3 +165,44 @@ fn follower_pressure_deflects_more_than_dead_load() {
     // ... at large deflection the follower load, tilted outwards, deflects the centre more.
     assert!(wf > wd && wf < 1.05 * wd, "dead {wd}, follower {wf}");
 }
+
+#[test]
+fn follower_load_stiffness_is_the_symmetric_part_of_the_pressure_derivative() {
+    use rkdms::linalg::{Assembler, sparse_to_dense};
+    let s = setup(2, "cells-deg2");
+    let m = &s.model;
+    // A curved current configuration.
+    let x: Vec<[f64; 3]> =
+        m.x0.iter()
+            .map(|p| {
+                [
+                    p[0] * (1.0 + 0.01 * p[1]),
+                    p[1],
+                    0.02 * p[0] * p[1] + 0.01 * p[0] * p[0],
+                ]
+            })
+            .collect();
+    let p = 0.7;
+    let n = m.num_dofs();
+    let mut f = vec![0.0; n];
+    let mut a0 = Assembler::new(m.pattern().clone());
+    let mut a1 = Assembler::new(m.pattern().clone());
+    m.tangent(&x, &mut a0, &mut f).unwrap();
+    m.tangent_with_pressure(&x, p, &mut a1, &mut f).unwrap();
+    let kl = sparse_to_dense(a1.matrix()) - sparse_to_dense(a0.matrix());
+    let h = 1e-6;
+    let mut jac = nalgebra::DMatrix::<f64>::zeros(n, n);
+    for j in 0..n {
+        let mut xp = x.clone();
+        let mut xm = x.clone();
+        xp[j / 3][j % 3] += h;
+        xm[j / 3][j % 3] -= h;
+        let (fp, fm) = (m.follower_pressure(&xp, p), m.follower_pressure(&xm, p));
+        for i in 0..n {
+            jac[(i, j)] = (fp[i] - fm[i]) / (2.0 * h);
+        }
+    }
+    let expected = -0.5 * (&jac + jac.transpose());
+    let err = (&kl - &expected).norm() / expected.norm();
+    assert!(err < 1e-7, "load stiffness vs FD: {err:e}");
+}

@@ -198,6 +198,21 @@ impl ShellModel {
 
     /// Tangent K = ∂f/∂x into `asm` (zeroed first) and the internal force into `f`; returns the energy.
     pub fn tangent(&self, x: &[[f64; 3]], asm: &mut Assembler, f: &mut [f64]) -> Result<f64> {
+        self.tangent_with_pressure(x, 0.0, asm, f)
+    }
+
+    /// As [`ShellModel::tangent`], plus the load stiffness −∂f_p/∂x of a follower pressure `p`
+    /// (the current load level times the pressure per unit load), symmetrised so that the
+    /// Cholesky solver applies: δf_p,a = ∫ p N_a (δa₁ × a₂ + a₁ × δa₂) dξ dη. Its antisymmetric
+    /// part vanishes for pressure on a surface whose boundary does not move; elsewhere Newton
+    /// then converges superlinearly rather than quadratically.
+    pub fn tangent_with_pressure(
+        &self,
+        x: &[[f64; 3]],
+        p: f64,
+        asm: &mut Assembler,
+        f: &mut [f64],
+    ) -> Result<f64> {
         let tab = &self.table;
         asm.zero();
         f.iter_mut().for_each(|v| *v = 0.0);
@@ -230,6 +245,33 @@ impl ShellModel {
                             &mut kl,
                         );
                     let locs: Vec<usize> = fr.clone().map(|e| tab.local[e] as usize).collect();
+                    if p != 0.0 {
+                        // K_ab −= p w N_a (−N_b,1 [a₂]× + N_b,2 [a₁]×), then symmetrised.
+                        let (mut a1, mut a2) = ([0.0; 3], [0.0; 3]);
+                        for (i, e) in fr.clone().enumerate() {
+                            let g = tab.grad[e];
+                            for c in 0..3 {
+                                a1[c] += g[0] * buf[i][c];
+                                a2[c] += g[1] * buf[i][c];
+                            }
+                        }
+                        let cross = |v: [f64; 3]| [[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]];
+                        let (c1, c2) = (cross(a1), cross(a2));
+                        for (i, ei) in fr.clone().enumerate() {
+                            let na = tab.value[ei];
+                            for (j, ej) in fr.clone().enumerate() {
+                                let gb = tab.grad[ej];
+                                for r in 0..3 {
+                                    for c in 0..3 {
+                                        let kab = -p * na * (-gb[0] * c2[r][c] + gb[1] * c1[r][c]);
+                                        // Add ½ K_ab at (a r, b c) and ½ K_ab at (b c, a r).
+                                        kl[(3 * i + r) * 3 * k + 3 * j + c] += 0.5 * kab;
+                                        kl[(3 * j + c) * 3 * k + 3 * i + r] += 0.5 * kab;
+                                    }
+                                }
+                            }
+                        }
+                    }
                     for (i, &li) in locs.iter().enumerate() {
                         for c in 0..3 {
                             fe[3 * li + c] += wq * fl[3 * i + c];

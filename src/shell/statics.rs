@@ -128,11 +128,13 @@ impl StaticSystem for ShellStatic<'_> {
         out.copy_from_slice(&red);
         Ok(())
     }
-    fn factor_tangent(&mut self, u: &[f64], _lambda: f64) -> Result<()> {
+    fn factor_tangent(&mut self, u: &[f64], lambda: f64) -> Result<()> {
         let t0 = Instant::now();
         self.set_positions(u);
         let mut f = std::mem::take(&mut self.f);
-        self.model.tangent(&self.x, &mut self.asm, &mut f)?;
+        let p = lambda * self.follower_pressure;
+        self.model
+            .tangent_with_pressure(&self.x, p, &mut self.asm, &mut f)?;
         self.f = f;
         let kr = self.elim.reduce_matrix(self.asm.matrix())?;
         self.times.assembly += t0.elapsed();
