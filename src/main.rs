@@ -192,6 +192,7 @@ fn bench_basis(n: usize, reps: usize, json: bool) -> rkdms::Result<()> {
     Ok(())
 }
 
+#[allow(clippy::too_many_arguments)] // one argument per CLI option
 fn paper(
     case: &str,
     json: bool,
