@@ -216,7 +216,8 @@ impl ShellModel {
         let tab = &self.table;
         asm.zero();
         f.iter_mut().for_each(|v| *v = 0.0);
-        let energy = std::sync::Mutex::new(0.0f64);
+        // Per-element energies, summed in element order afterwards: bitwise deterministic.
+        let energies = std::sync::Mutex::new(vec![0.0f64; tab.num_elements()]);
         asm.try_assemble_par(
             |t, ke, fe| {
                 let nloc = tab.elem_nodes[t].len();
@@ -292,11 +293,11 @@ impl ShellModel {
                         "element {t}: non-finite strain energy (collapsed or inverted current geometry)"
                     )));
                 }
-                *energy.lock().unwrap() += w;
+                energies.lock().unwrap()[t] = w;
                 Ok(())
             },
             Some(f),
         )?;
-        Ok(energy.into_inner().unwrap())
+        Ok(energies.into_inner().unwrap().iter().sum())
     }
 }
