@@ -5,7 +5,7 @@
 //! Bézier is what DMS becomes as the knot offset tends to 0.
 
 use super::{Basis, BasisPoint, Jet};
-use crate::error::{Error, Result};
+use crate::error::Result;
 use crate::geom::{Vec2, barycentric};
 use crate::mesh::Mesh;
 
@@ -32,9 +32,7 @@ impl Basis for Bezier {
         &self.mesh
     }
     fn eval(&self, t: usize, p: &Vec2, out: &mut BasisPoint) -> Result<()> {
-        if t >= self.mesh.num_triangles() {
-            return Err(Error::Basis(format!("triangle {t} does not exist")));
-        }
+        super::check_eval_args(&self.mesh, t, p)?;
         let w = self.mesh.triangle_points(t);
         let (l, g) = barycentric(p, &w);
         out.clear();

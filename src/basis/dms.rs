@@ -11,7 +11,7 @@
 use super::knots::{BETAS, KnotNet, KnotParams, knot_set};
 use super::simplex::QuadraticPlan;
 use super::{Basis, BasisPoint, Jet};
-use crate::error::{Error, Result};
+use crate::error::Result;
 use crate::geom::{Vec2, d};
 use crate::mesh::Mesh;
 
@@ -149,15 +149,7 @@ impl Basis for Dms {
         &self.mesh
     }
     fn eval(&self, t: usize, p: &Vec2, out: &mut BasisPoint) -> Result<()> {
-        if t >= self.mesh.num_triangles() {
-            return Err(Error::Basis(format!("triangle {t} does not exist")));
-        }
-        if !(p.x.is_finite() && p.y.is_finite()) {
-            return Err(Error::Basis(format!(
-                "non-finite evaluation point ({}, {})",
-                p.x, p.y
-            )));
-        }
+        super::check_eval_args(&self.mesh, t, p)?;
         out.clear();
         let r = self.inward_direction(t, p);
         for &f in &self.cand[t] {

@@ -77,6 +77,23 @@ pub fn edge_coefficient(f: &dyn Fn(&Vec2) -> Jet, a: &Vec2, b: &Vec2) -> f64 {
     val - 0.125 * (h[0] * t.x * t.x + 2.0 * h[1] * t.x * t.y + h[2] * t.y * t.y)
 }
 
+/// The argument checks every [`Basis::eval`] starts with: the triangle exists and the point is finite.
+pub fn check_eval_args(mesh: &Mesh, t: usize, p: &Vec2) -> Result<()> {
+    if t >= mesh.num_triangles() {
+        return Err(crate::Error::Basis(format!(
+            "triangle {t} does not exist (the mesh has {})",
+            mesh.num_triangles()
+        )));
+    }
+    if !(p.x.is_finite() && p.y.is_finite()) {
+        return Err(crate::Error::Basis(format!(
+            "non-finite evaluation point ({}, {})",
+            p.x, p.y
+        )));
+    }
+    Ok(())
+}
+
 /// The common interface of every basis.
 pub trait Basis: Sync + Send {
     /// Short name used in tables and scene files ("dms", "rkdms", "bezier").

@@ -257,6 +257,39 @@ struct Control {
     max_steps: usize,
 }
 
+/// The step-size control shared by the three path drivers, read from each driver's own
+/// (differently named) size fields.
+macro_rules! step_control {
+    ($ty:ty, $initial:ident, $min:ident, $max:ident) => {
+        impl $ty {
+            fn control(&self) -> Control {
+                Control {
+                    initial: self.$initial,
+                    min: self.$min,
+                    max: self.$max,
+                    growth: self.growth,
+                    cut: self.cut,
+                    easy_iterations: self.easy_iterations,
+                    max_steps: self.max_steps,
+                }
+            }
+        }
+    };
+}
+step_control!(
+    LoadStepping,
+    initial_increment,
+    min_increment,
+    max_increment
+);
+step_control!(ArcLength, initial_length, min_length, max_length);
+step_control!(
+    DisplacementControl,
+    initial_increment,
+    min_increment,
+    max_increment
+);
+
 impl Control {
     fn validate(&self) -> std::result::Result<(), String> {
         let ok = self.initial > 0.0
@@ -497,18 +530,6 @@ impl Corrector for LoadCorrector {
 }
 
 impl LoadStepping {
-    fn control(&self) -> Control {
-        Control {
-            initial: self.initial_increment,
-            min: self.min_increment,
-            max: self.max_increment,
-            growth: self.growth,
-            cut: self.cut,
-            easy_iterations: self.easy_iterations,
-            max_steps: self.max_steps,
-        }
-    }
-
     /// From `u = 0`, λ = 0 to `lambda_end`. `on_point` is called after every converged point (the
     /// start first) and can stop the run with `ControlFlow::Break`.
     pub fn run<S, F>(&self, system: &mut S, params: &NewtonParams, on_point: F) -> PathResult
@@ -719,18 +740,6 @@ impl Corrector for ArcCorrector {
 }
 
 impl ArcLength {
-    fn control(&self) -> Control {
-        Control {
-            initial: self.initial_length,
-            min: self.min_length,
-            max: self.max_length,
-            growth: self.growth,
-            cut: self.cut,
-            easy_iterations: self.easy_iterations,
-            max_steps: self.max_steps,
-        }
-    }
-
     /// From `u = 0`, λ = 0 until λ crosses `lambda_end`; see [`LoadStepping::run`].
     pub fn run<S, F>(&self, system: &mut S, params: &NewtonParams, on_point: F) -> PathResult
     where
@@ -886,18 +895,6 @@ impl Corrector for DisplacementCorrector {
 }
 
 impl DisplacementControl {
-    fn control(&self) -> Control {
-        Control {
-            initial: self.initial_increment,
-            min: self.min_increment,
-            max: self.max_increment,
-            growth: self.growth,
-            cut: self.cut,
-            easy_iterations: self.easy_iterations,
-            max_steps: self.max_steps,
-        }
-    }
-
     /// From `u = 0`, λ = 0 until `u[dof]` reaches `target`; see [`LoadStepping::run`].
     pub fn run<S, F>(&self, system: &mut S, params: &NewtonParams, on_point: F) -> PathResult
     where
