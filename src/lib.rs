@@ -24,6 +24,7 @@ pub mod error;
 pub mod geom;
 pub mod linalg;
 pub mod mesh;
+pub mod output;
 pub mod plate;
 pub mod plot;
 pub mod quadrature;
