@@ -29,6 +29,7 @@ pub mod plate;
 pub mod plot;
 pub mod quadrature;
 pub mod rng;
+pub mod scene;
 pub mod shell;
 pub mod solver;
 pub mod study;

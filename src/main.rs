@@ -16,6 +16,20 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Run a scene file (static or dynamic); writes CSV, a VTK series and plots to --out.
+    Run {
+        /// The scene (JSON); relative paths inside it are resolved against its directory.
+        scene: PathBuf,
+        /// Output directory (default: out/<scene file stem>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Print one JSON summary object on stdout (progress goes to stderr).
+        #[arg(long)]
+        json: bool,
+        /// No progress bar.
+        #[arg(long)]
+        quiet: bool,
+    },
     /// Studies that choose defaults from measurements.
     Study {
         #[command(subcommand)]
@@ -92,6 +106,12 @@ enum Study {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
+        Command::Run {
+            scene,
+            out,
+            json,
+            quiet,
+        } => run_scene(&scene, out, json, quiet),
         Command::Study {
             what:
                 Study::Basis {
@@ -124,6 +144,38 @@ fn main() -> ExitCode {
             ExitCode::FAILURE
         }
     }
+}
+
+fn run_scene(
+    path: &std::path::Path,
+    out: Option<PathBuf>,
+    json: bool,
+    quiet: bool,
+) -> rkdms::Result<()> {
+    let scene = rkdms::scene::load(path)?;
+    let stem = path
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "scene".into());
+    let opts = rkdms::scene::RunOptions {
+        out: out.unwrap_or_else(|| PathBuf::from("out").join(stem)),
+        base: path.parent().map(|p| p.to_path_buf()).unwrap_or_default(),
+        progress: !quiet && !json,
+    };
+    let summary = rkdms::scene::run(&scene, &opts)?;
+    if json {
+        println!(
+            "{}",
+            serde_json::to_string(&summary).map_err(|e| rkdms::Error::Input(e.to_string()))?
+        );
+    } else {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&summary)
+                .map_err(|e| rkdms::Error::Input(e.to_string()))?
+        );
+    }
+    Ok(())
 }
 
 fn study_basis(

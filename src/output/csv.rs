@@ -55,12 +55,22 @@ mod tests {
         let p = std::env::temp_dir().join(format!("rkdms_csv_{}.csv", std::process::id()));
         let mut w = CsvWriter::create(&p, &["t", "x"]).unwrap();
         w.row(&[0.1, 1.0 / 3.0]).unwrap();
-        assert!(w.row(&[1.0]).unwrap_err().to_string().contains("1 values for 2"));
+        assert!(
+            w.row(&[1.0])
+                .unwrap_err()
+                .to_string()
+                .contains("1 values for 2")
+        );
         drop(w);
         let text = std::fs::read_to_string(&p).unwrap();
         let mut lines = text.lines();
         assert_eq!(lines.next(), Some("t,x"));
-        let v: Vec<f64> = lines.next().unwrap().split(',').map(|s| s.parse().unwrap()).collect();
+        let v: Vec<f64> = lines
+            .next()
+            .unwrap()
+            .split(',')
+            .map(|s| s.parse().unwrap())
+            .collect();
         assert_eq!(v, vec![0.1, 1.0 / 3.0]);
         std::fs::remove_file(&p).ok();
     }

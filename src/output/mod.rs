@@ -10,7 +10,7 @@ pub mod vtk;
 
 pub use csv::CsvWriter;
 pub use sampler::SurfaceSampler;
-pub use vtk::{Pvd, PointField, write_vtu};
+pub use vtk::{PointField, Pvd, write_vtu};
 
 use crate::error::Error;
 

@@ -23,7 +23,11 @@ impl SurfaceSampler {
         let mesh = basis.mesh();
         let k = 1usize << level;
         // Bases not evaluable on edges (RKDMS) are sampled a hair inside each triangle.
-        let shrink = if basis.evaluable_on_edges() { 0.0 } else { 1e-6 };
+        let shrink = if basis.evaluable_on_edges() {
+            0.0
+        } else {
+            1e-6
+        };
         let mut s = SurfaceSampler {
             param: Vec::new(),
             triangles: Vec::new(),
@@ -51,7 +55,8 @@ impl SurfaceSampler {
             }
             for i in 0..k {
                 for j in 0..(k - i) {
-                    s.triangles.push([index[i][j], index[i + 1][j], index[i][j + 1]]);
+                    s.triangles
+                        .push([index[i][j], index[i + 1][j], index[i][j + 1]]);
                     if j + i + 1 < k {
                         s.triangles
                             .push([index[i + 1][j], index[i + 1][j + 1], index[i][j + 1]]);
@@ -96,7 +101,13 @@ mod tests {
         let mesh = rectangle(3, 2, 0.0, 0.0, 1.0, 1.0, Diagonal::Slash).unwrap();
         let basis = Dms::new(mesh, &KnotParams::default()).unwrap();
         let f = |p: &Vec2| p.x * p.x - 2.0 * p.x * p.y + 0.5 * p.y;
-        let jet = |p: &Vec2| (f(p), [2.0 * p.x - 2.0 * p.y, -2.0 * p.x + 0.5], [2.0, -2.0, 0.0]);
+        let jet = |p: &Vec2| {
+            (
+                f(p),
+                [2.0 * p.x - 2.0 * p.y, -2.0 * p.x + 0.5],
+                [2.0, -2.0, 0.0],
+            )
+        };
         let c = basis.quasi_interpolate(&jet);
         let cx = basis.quasi_interpolate(&|p: &Vec2| (p.x, [1.0, 0.0], [0.0; 3]));
         let cy = basis.quasi_interpolate(&|p: &Vec2| (p.y, [0.0, 1.0], [0.0; 3]));

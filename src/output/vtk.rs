@@ -44,7 +44,10 @@ pub fn write_vtu(
             )));
         }
     }
-    if let Some(t) = triangles.iter().find(|t| t.iter().any(|&i| i as usize >= points.len())) {
+    if let Some(t) = triangles
+        .iter()
+        .find(|t| t.iter().any(|&i| i as usize >= points.len()))
+    {
         return Err(crate::Error::Input(format!(
             "{}: triangle {:?} refers to a point beyond {}",
             path.display(),
@@ -64,7 +67,10 @@ pub fn write_vtu(
     for f in fields {
         match f {
             PointField::Scalar(n, v) => {
-                let _ = writeln!(s, "<DataArray type=\"Float64\" Name=\"{n}\" format=\"ascii\">");
+                let _ = writeln!(
+                    s,
+                    "<DataArray type=\"Float64\" Name=\"{n}\" format=\"ascii\">"
+                );
                 for x in v.iter() {
                     let _ = writeln!(s, "{x:?}");
                 }
@@ -178,7 +184,11 @@ mod tests {
     fn vtu_round_trips_points_and_rejects_bad_connectivity() {
         let dir = std::env::temp_dir().join(format!("rkdms_vtk_{}", std::process::id()));
         let mut pvd = Pvd::new(&dir, "s").unwrap();
-        let pts = [[0.1, 0.0, 1.0 / 3.0], [1.0, 0.0, 0.0], [0.0, 1.0, -2.5e-300]];
+        let pts = [
+            [0.1, 0.0, 1.0 / 3.0],
+            [1.0, 0.0, 0.0],
+            [0.0, 1.0, -2.5e-300],
+        ];
         let u = [[1.0, 2.0, 3.0]; 3];
         let p = pvd
             .add(0.5, &pts, &[[0, 1, 2]], &[PointField::Vector("u", &u)])
@@ -191,7 +201,12 @@ mod tests {
         assert!(col.contains("timestep=\"0.5\"") && col.contains("s_00000.vtu"));
         let bad = write_vtu(&dir.join("bad.vtu"), &pts, &[[0, 1, 3]], &[]);
         assert!(bad.unwrap_err().to_string().contains("beyond 3"));
-        let bad = write_vtu(&dir.join("bad.vtu"), &pts, &[], &[PointField::Scalar("s", &[1.0])]);
+        let bad = write_vtu(
+            &dir.join("bad.vtu"),
+            &pts,
+            &[],
+            &[PointField::Scalar("s", &[1.0])],
+        );
         assert!(bad.unwrap_err().to_string().contains("'s' has 1 values"));
         std::fs::remove_dir_all(&dir).ok();
     }

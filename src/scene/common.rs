@@ -1,0 +1,342 @@
+//! Scene pieces shared by static and dynamic scenes, and the builder from them to a shell model.
+//!
+//! Units are the scene's own (SI for the double pendulum, the paper's non-dimensional units for
+//! the static benchmarks); nothing here converts.
+
+use crate::basis::Basis;
+use crate::basis::knots::KnotParams;
+use crate::error::{Error, Result};
+use crate::mesh::Mesh;
+use crate::mesh::generate::{self, Diagonal, TriangleSplit};
+use crate::quadrature::Rule;
+use crate::shell::ShellMaterial;
+use crate::shell::geometry::{self, SurfaceMap};
+use crate::shell::model::ShellModel;
+use crate::study::basis::{BasisKind, Built, Config};
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// The parametric mesh.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", deny_unknown_fields)]
+pub enum MeshSpec {
+    /// `nx × ny` cells, each split into two triangles; tags bottom/right/top/left.
+    Rectangle {
+        nx: usize,
+        ny: usize,
+        #[serde(default)]
+        origin: [f64; 2],
+        size: [f64; 2],
+        #[serde(default)]
+        diagonal: DiagonalSpec,
+    },
+    /// The triangle (0,0), (side,0), (side,side) split into `6 n²` triangles (the octant
+    /// reference domain); tags bottom/right/diagonal.
+    Triangle {
+        n: usize,
+        side: f64,
+        #[serde(default)]
+        split: SplitSpec,
+    },
+    /// Quarter plate with a circular hole (structured pentagon mesh, `n` even);
+    /// tags hole/bottom/right/top/left.
+    PlateWithHole { n: usize, radius: f64, side: f64 },
+    /// A mesh file (format of `mesh::io`), relative to the scene file.
+    File { path: String },
+}
+
+#[derive(Clone, Copy, Debug, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DiagonalSpec {
+    #[default]
+    Slash,
+    Backslash,
+}
+
+#[derive(Clone, Copy, Debug, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SplitSpec {
+    #[default]
+    SixTriangles,
+    ThreeQuads,
+}
+
+impl MeshSpec {
+    pub fn build(&self, base: &Path) -> Result<Mesh> {
+        match self {
+            MeshSpec::Rectangle {
+                nx,
+                ny,
+                origin,
+                size,
+                diagonal,
+            } => generate::rectangle(
+                *nx,
+                *ny,
+                origin[0],
+                origin[1],
+                size[0],
+                size[1],
+                match diagonal {
+                    DiagonalSpec::Slash => Diagonal::Slash,
+                    DiagonalSpec::Backslash => Diagonal::Backslash,
+                },
+            ),
+            MeshSpec::Triangle { n, side, split } => generate::triangle_domain(
+                *n,
+                *side,
+                match split {
+                    SplitSpec::SixTriangles => TriangleSplit::SixTriangles,
+                    SplitSpec::ThreeQuads => TriangleSplit::ThreeQuads,
+                },
+            ),
+            MeshSpec::PlateWithHole { n, radius, side } => {
+                Ok(generate::plate_with_hole_structured(*n, *radius, *side)?.0)
+            }
+            MeshSpec::File { path } => crate::mesh::io::read_mesh(&base.join(path)),
+        }
+    }
+}
+
+/// The map from the parametric plane to the reference mid-surface (see `shell::geometry`).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", deny_unknown_fields)]
+pub enum MapSpec {
+    /// r = origin + scale (ξ, η, 0).
+    Plane {
+        #[serde(default)]
+        origin: [f64; 3],
+        #[serde(default = "one")]
+        scale: f64,
+    },
+    /// r = (R sin(ξ/R), η, R cos(ξ/R)).
+    Cylinder { radius: f64 },
+    /// Spherical patch, polar angle θ = ξ/R ∈ [θ0, θ1], azimuth φ = η/R ∈ [φ0, φ1] (degrees).
+    SphereRect {
+        radius: f64,
+        theta_deg: [f64; 2],
+        phi_deg: [f64; 2],
+    },
+    /// Octant of a sphere on the triangle (0,0), (πR/2, 0), (πR/2, πR/2) (paper Eq. 41).
+    Octant { radius: f64 },
+}
+
+fn one() -> f64 {
+    1.0
+}
+
+impl MapSpec {
+    pub fn build(&self) -> Result<Box<dyn SurfaceMap + Send>> {
+        let pos = |name: &str, v: f64| {
+            if v.is_finite() && v > 0.0 {
+                Ok(v)
+            } else {
+                Err(Error::Input(format!(
+                    "map: {name} = {v} must be positive and finite"
+                )))
+            }
+        };
+        Ok(match self {
+            MapSpec::Plane { origin, scale } => Box::new(geometry::Plane {
+                origin: *origin,
+                scale: pos("scale", *scale)?,
+            }),
+            MapSpec::Cylinder { radius } => Box::new(geometry::Cylinder {
+                radius: pos("radius", *radius)?,
+            }),
+            MapSpec::SphereRect {
+                radius,
+                theta_deg,
+                phi_deg,
+            } => Box::new(geometry::SphereRect {
+                radius: pos("radius", *radius)?,
+                theta0: theta_deg[0].to_radians(),
+                theta1: theta_deg[1].to_radians(),
+                phi0: phi_deg[0].to_radians(),
+                phi1: phi_deg[1].to_radians(),
+            }),
+            MapSpec::Octant { radius } => Box::new(geometry::Octant {
+                radius: pos("radius", *radius)?,
+            }),
+        })
+    }
+}
+
+/// Basis and quadrature. Omitted fields take the study's defaults (DMS, ρ = 0.4, cells-deg2).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BasisSpec {
+    #[serde(default = "default_kind")]
+    pub kind: BasisKind,
+    /// Knot offset ρ as a fraction of the shortest incident edge (DMS and RKDMS only).
+    #[serde(default)]
+    pub knot_offset: Option<f64>,
+    /// Quadrature rule name (`cells-deg2`, `paper`, `gauss-deg4`, `sub3-deg2`, …).
+    #[serde(default)]
+    pub quadrature: Option<String>,
+}
+
+fn default_kind() -> BasisKind {
+    BasisKind::Dms
+}
+
+impl Default for BasisSpec {
+    fn default() -> Self {
+        BasisSpec {
+            kind: default_kind(),
+            knot_offset: None,
+            quadrature: None,
+        }
+    }
+}
+
+impl BasisSpec {
+    pub fn rule(&self) -> Result<Rule> {
+        match &self.quadrature {
+            Some(q) => q.parse(),
+            None => Ok(Rule::default()),
+        }
+    }
+    pub fn build(&self, mesh: Mesh) -> Result<Built> {
+        let offset = self.knot_offset.unwrap_or(KnotParams::default().offset);
+        if !(offset.is_finite() && offset > 0.0 && offset < 0.5) {
+            return Err(Error::Input(format!(
+                "basis: knot_offset = {offset} must lie in (0, 0.5)"
+            )));
+        }
+        let cfg = Config {
+            basis: self.kind,
+            offset,
+            quadrature: self.rule()?,
+        };
+        Built::new(&cfg, mesh)
+    }
+}
+
+/// Elastic shell material: St. Venant-Kirchhoff with plane-stress resultants.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MaterialSpec {
+    /// Young's modulus E.
+    pub young: f64,
+    /// Poisson's ratio ν ∈ (−1, 0.5).
+    pub poisson: f64,
+    /// Thickness h.
+    pub thickness: f64,
+    /// Mass density ρ (per unit volume); needed by dynamics and self-weight only.
+    #[serde(default)]
+    pub density: Option<f64>,
+}
+
+impl MaterialSpec {
+    pub fn build(&self) -> Result<ShellMaterial> {
+        if let Some(r) = self.density
+            && !(r.is_finite() && r > 0.0)
+        {
+            return Err(Error::Input(format!(
+                "material: density = {r} must be positive and finite"
+            )));
+        }
+        ShellMaterial::new(self.young, self.poisson, self.thickness)
+    }
+}
+
+/// How the control points of the reference surface are obtained.
+#[derive(Clone, Copy, Debug, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ControlPoints {
+    /// L² projection of the map (values only; robust at singular points such as the octant pole).
+    #[default]
+    L2,
+    /// Blossom quasi-interpolant (exact for quadratic maps).
+    QuasiInterpolant,
+}
+
+/// One discretised shell body: basis, table and model.
+pub struct Body {
+    pub basis: Built,
+    pub model: ShellModel,
+}
+
+/// Builds mesh → basis → table → control points → model. The L² fit uses an exact cell rule
+/// (`cells-deg4`) for DMS and Bézier, and the body's own rule for RKDMS.
+pub fn build_body(
+    mesh: &MeshSpec,
+    map: &MapSpec,
+    basis: &BasisSpec,
+    material: &MaterialSpec,
+    control_points: ControlPoints,
+    base: &Path,
+) -> Result<Body> {
+    let material = material.build()?;
+    let mesh = mesh.build(base)?;
+    let built = basis.build(mesh)?;
+    let rule = basis.rule()?;
+    let table = built.table(&rule)?;
+    let surface = map.build()?;
+    let x0 = match control_points {
+        ControlPoints::QuasiInterpolant => geometry::control_points_qi(built.basis(), &*surface),
+        ControlPoints::L2 => {
+            let fit_rule = match built {
+                Built::Rk(_) => rule.clone(),
+                _ => Rule::Cells { degree: 4 },
+            };
+            if fit_rule == rule {
+                geometry::control_points_l2(built.basis(), &table, &*surface)?
+            } else {
+                let fit = built.table(&fit_rule)?;
+                geometry::control_points_l2(built.basis(), &fit, &*surface)?
+            }
+        }
+    };
+    let model = ShellModel::new(table, x0, material)?;
+    Ok(Body {
+        basis: built,
+        model,
+    })
+}
+
+impl Body {
+    pub fn basis(&self) -> &dyn Basis {
+        self.basis.basis()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_flat_body_builds_with_defaults_and_bad_material_is_named() {
+        let mesh: MeshSpec =
+            serde_json::from_str(r#"{"rectangle": {"nx": 2, "ny": 2, "size": [1.0, 1.0]}}"#)
+                .unwrap();
+        let map: MapSpec = serde_json::from_str(r#"{"plane": {}}"#).unwrap();
+        let mat: MaterialSpec =
+            serde_json::from_str(r#"{"young": 1.0, "poisson": 0.3, "thickness": 0.1}"#).unwrap();
+        let body = build_body(
+            &mesh,
+            &map,
+            &BasisSpec::default(),
+            &mat,
+            ControlPoints::L2,
+            Path::new("."),
+        )
+        .unwrap();
+        assert_eq!(body.model.num_dofs(), 3 * (9 + 16));
+        assert!(body.model.x0.iter().all(|p| p[2].abs() < 1e-14));
+        let bad = MaterialSpec {
+            thickness: -1.0,
+            ..mat
+        };
+        let e = bad.build().err().unwrap().to_string();
+        assert!(e.contains("thickness"), "{e}");
+        let e = serde_json::from_str::<MeshSpec>(
+            r#"{"rectangle": {"nx": 2, "ny": 2, "size": [1.0, 1.0], "nz": 3}}"#,
+        )
+        .err()
+        .unwrap()
+        .to_string();
+        assert!(e.contains("nz"), "{e}");
+    }
+}

@@ -1,0 +1,109 @@
+//! Scene files: one JSON document states what is modelled (mesh, mapping, basis, material,
+//! constraints, loads, steps, outputs) and nothing more; every omitted choice takes the library
+//! default chosen by `rkdms study basis`.
+//!
+//! * [`common`]: the pieces every scene shares (mesh, surface map, basis, material) and the
+//!   builder that turns them into a [`crate::shell::model::ShellModel`].
+//! * [`statics`]: static scenes (`"analysis": "static"`), load-stepped Newton / arc length.
+//! * [`dynamic`]: dynamic scenes (`"analysis": "dynamic"`), generalized-α multibody shells.
+//!
+//! Parsing is strict: unknown keys are rejected and every error names the file, line, column
+//! and the key or value. Enumerations are externally tagged (`{"triangle": {"n": 4}}`) so that
+//! serde_json streams them and positions in errors stay exact.
+
+pub mod common;
+pub mod dynamic;
+pub mod statics;
+
+use crate::error::{Error, Result};
+use serde::Deserialize;
+use std::path::{Path, PathBuf};
+
+/// A parsed scene with the directory its relative paths are resolved against.
+pub enum Scene {
+    Static(statics::StaticScene),
+    Dynamic(dynamic::DynamicScene),
+}
+
+#[derive(Deserialize)]
+#[serde(rename_all = "snake_case")]
+enum Analysis {
+    Static,
+    Dynamic,
+}
+
+/// Only the discriminating key; every other key is checked by the concrete scene type.
+#[derive(Deserialize)]
+struct Head {
+    analysis: Analysis,
+}
+
+/// Formats a serde_json error as `origin:line:column: message`.
+pub fn json_error(origin: &str, e: &serde_json::Error) -> Error {
+    Error::Input(format!("{origin}:{}:{}: {e}", e.line(), e.column()))
+}
+
+/// Parses a scene from text. `origin` names the source in error messages (usually the path).
+pub fn parse(text: &str, origin: &str) -> Result<Scene> {
+    let head: Head = serde_json::from_str(text).map_err(|e| {
+        if e.to_string().contains("missing field `analysis`") {
+            Error::Input(format!(
+                "{origin}: missing key \"analysis\" (expected \"static\" or \"dynamic\")"
+            ))
+        } else {
+            json_error(origin, &e)
+        }
+    })?;
+    Ok(match head.analysis {
+        Analysis::Static => {
+            Scene::Static(serde_json::from_str(text).map_err(|e| json_error(origin, &e))?)
+        }
+        Analysis::Dynamic => {
+            Scene::Dynamic(serde_json::from_str(text).map_err(|e| json_error(origin, &e))?)
+        }
+    })
+}
+
+/// Reads and parses a scene file.
+pub fn load(path: &Path) -> Result<Scene> {
+    let text = std::fs::read_to_string(path).map_err(|e| Error::Io {
+        path: path.display().to_string(),
+        msg: e.to_string(),
+    })?;
+    parse(&text, &path.display().to_string())
+}
+
+/// How a scene run reports and where it writes.
+#[derive(Clone, Debug)]
+pub struct RunOptions {
+    /// Output directory (CSV, VTK series, plots).
+    pub out: PathBuf,
+    /// Directory that relative paths inside the scene are resolved against.
+    pub base: PathBuf,
+    /// Draw a progress bar on stderr.
+    pub progress: bool,
+}
+
+/// Runs a scene and returns its JSON summary (what `rkdms run --json` prints).
+pub fn run(scene: &Scene, opts: &RunOptions) -> Result<serde_json::Value> {
+    match scene {
+        Scene::Static(s) => statics::run(s, opts),
+        Scene::Dynamic(s) => dynamic::run(s, opts),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_analysis_key_is_required_and_checked() {
+        let e = parse("{\"mesh\": 1}", "s.json").err().unwrap().to_string();
+        assert!(e.contains("missing key \"analysis\""), "{e}");
+        let e = parse("{\n \"analysis\": \"modal\"\n}", "s.json")
+            .err()
+            .unwrap()
+            .to_string();
+        assert!(e.contains("s.json:2:") && e.contains("modal"), "{e}");
+    }
+}
