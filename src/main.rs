@@ -29,6 +29,9 @@ enum Command {
         /// No progress bar.
         #[arg(long)]
         quiet: bool,
+        /// Continue a static run from its saved state (OUT/state.json of an earlier run).
+        #[arg(long)]
+        resume: Option<PathBuf>,
     },
     /// Studies that choose defaults from measurements.
     Study {
@@ -111,7 +114,8 @@ fn main() -> ExitCode {
             out,
             json,
             quiet,
-        } => run_scene(&scene, out, json, quiet),
+            resume,
+        } => run_scene(&scene, out, json, quiet, resume),
         Command::Study {
             what:
                 Study::Basis {
@@ -151,6 +155,7 @@ fn run_scene(
     out: Option<PathBuf>,
     json: bool,
     quiet: bool,
+    resume: Option<PathBuf>,
 ) -> rkdms::Result<()> {
     let scene = rkdms::scene::load(path)?;
     let stem = path
@@ -161,6 +166,7 @@ fn run_scene(
         out: out.unwrap_or_else(|| PathBuf::from("out").join(stem)),
         base: path.parent().map(|p| p.to_path_buf()).unwrap_or_default(),
         progress: !quiet && !json,
+        resume,
     };
     let summary = rkdms::scene::run(&scene, &opts)?;
     if json {

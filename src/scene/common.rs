@@ -278,7 +278,7 @@ pub fn build_body(
         ControlPoints::QuasiInterpolant => geometry::control_points_qi(built.basis(), &*surface),
         ControlPoints::L2 => {
             let fit_rule = match built {
-                Built::Rk(_) => rule.clone(),
+                Built::Rk(_) => rule,
                 _ => Rule::Cells { degree: 4 },
             };
             if fit_rule == rule {

@@ -20,6 +20,7 @@ use serde::Deserialize;
 use std::path::{Path, PathBuf};
 
 /// A parsed scene with the directory its relative paths are resolved against.
+#[allow(clippy::large_enum_variant)] // one scene per run
 pub enum Scene {
     Static(statics::StaticScene),
     Dynamic(dynamic::DynamicScene),
@@ -40,7 +41,10 @@ struct Head {
 
 /// Formats a serde_json error as `origin:line:column: message`.
 pub fn json_error(origin: &str, e: &serde_json::Error) -> Error {
-    Error::Input(format!("{origin}:{}:{}: {e}", e.line(), e.column()))
+    let msg = e.to_string();
+    let suffix = format!(" at line {} column {}", e.line(), e.column());
+    let msg = msg.strip_suffix(&suffix).unwrap_or(&msg);
+    Error::Input(format!("{origin}:{}:{}: {msg}", e.line(), e.column()))
 }
 
 /// Parses a scene from text. `origin` names the source in error messages (usually the path).
@@ -82,6 +86,8 @@ pub struct RunOptions {
     pub base: PathBuf,
     /// Draw a progress bar on stderr.
     pub progress: bool,
+    /// Continue from a state saved by an earlier run (`state.json` in its output directory).
+    pub resume: Option<PathBuf>,
 }
 
 /// Runs a scene and returns its JSON summary (what `rkdms run --json` prints).

@@ -1,15 +1,734 @@
-//! Placeholder until the statics scene runner lands (this session); every run is an error that says so.
+//! Static scenes: a shell body, linear constraints, loads proportional to one load factor λ,
+//! a path-following driver, probes, and result files.
+//!
+//! Sign conventions: loads are forces in the scene's units, applied as `λ f_ref`; pressure is
+//! positive along the surface normal n = a₁ × a₂/|a₁ × a₂| (+z for the plane, outward for the
+//! curved maps of `shell::geometry`); displacements are `u = x − X` of the mid-surface.
+//!
+//! Result files in the output directory: `levels.csv` (one row per converged load level, probe
+//! values), `shell.pvd` + `shell_NNNNN.vtu` (deformed surface with the displacement field),
+//! `state.json` (the last converged state, for `rkdms run --resume`).
 
 use super::RunOptions;
+use super::common::{BasisSpec, Body, ControlPoints, MapSpec, MaterialSpec, MeshSpec, build_body};
+use crate::basis::{Basis, BasisPoint};
+use crate::constraints::{EdgePoints, EdgeQuantity, edge_rows};
 use crate::error::{Error, Result};
-use serde::Deserialize;
+use crate::geom::Vec2;
+use crate::linalg::ConstraintRow;
+use crate::output::{CsvWriter, PointField, Pvd, SurfaceSampler};
+use crate::shell::kinematics::{RefPoint, SurfacePoint};
+use crate::shell::statics::ShellStatic;
+use crate::solver::{ArcLength, LoadStepping, NewtonParams, PathPoint, StaticSystem};
+use serde::{Deserialize, Serialize};
+use std::ops::ControlFlow;
+use std::path::Path;
+use std::time::Instant;
 
-#[derive(Debug, Deserialize)]
+/// A static scene (`"analysis": "static"`).
+#[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct StaticScene {
+    /// Always `"static"`.
     pub analysis: String,
+    /// Free text shown in reports.
+    #[serde(default)]
+    pub title: String,
+    pub mesh: MeshSpec,
+    pub map: MapSpec,
+    #[serde(default)]
+    pub basis: BasisSpec,
+    pub material: MaterialSpec,
+    #[serde(default)]
+    pub control_points: ControlPoints,
+    #[serde(default)]
+    pub constraints: Vec<ConstraintSpec>,
+    pub loads: Vec<LoadSpec>,
+    pub steps: StepsSpec,
+    #[serde(default)]
+    pub newton: NewtonParams,
+    #[serde(default)]
+    pub probes: Vec<Probe>,
+    #[serde(default)]
+    pub output: OutputSpec,
 }
 
-pub fn run(_scene: &StaticScene, _opts: &RunOptions) -> Result<serde_json::Value> {
-    Err(Error::Input("statics scenes cannot be run yet".into()))
+/// A Cartesian axis.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Axis {
+    X,
+    Y,
+    Z,
+}
+
+impl Axis {
+    fn index(self) -> usize {
+        self as usize
+    }
+}
+
+/// Linear constraints on the control points, imposed exactly (null-space elimination) at the
+/// edge sample points of `constraints::EdgePoints` (exact along whole edges for DMS and Bézier).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", deny_unknown_fields)]
+pub enum ConstraintSpec {
+    /// `u_c = 0` along the tagged edges for each listed component.
+    Fix {
+        edges: Vec<String>,
+        components: Vec<Axis>,
+    },
+    /// Simply supported (hinged): all displacement components zero, rotation free.
+    SimplySupported { edges: Vec<String> },
+    /// Symmetry plane normal to the axis `normal`: `u·m = 0` and no rotation about the edge,
+    /// `N·∂u/∂ν = 0` (N the reference unit normal, ν the cross-edge direction), which the exact
+    /// symmetric solution satisfies (there ∂x/∂ν ∥ m ⊥ N).
+    Symmetry { edges: Vec<String>, normal: Axis },
+    /// Clamped: position fixed and no rotation about the edge (`u = 0`, `N·∂u/∂ν = 0`).
+    Clamp { edges: Vec<String> },
+    /// `u_c = 0` at a parametric point.
+    FixPoint {
+        point: [f64; 2],
+        components: Vec<Axis>,
+    },
+}
+
+/// Loads, all scaled by the load factor λ.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", deny_unknown_fields)]
+pub enum LoadSpec {
+    /// Dead force per unit reference area.
+    Surface { force: [f64; 3] },
+    /// Pressure along the normal (force per area); `follower`: along the current normal per
+    /// current area (with its load stiffness), otherwise along the reference normal.
+    Pressure {
+        value: f64,
+        #[serde(default)]
+        follower: bool,
+    },
+    /// Self-weight: density × thickness × `gravity` per unit reference area (needs
+    /// `material.density`).
+    SelfWeight { gravity: [f64; 3] },
+    /// A point force at a parametric point.
+    Point { point: [f64; 2], force: [f64; 3] },
+}
+
+/// The path-following driver (fields of `solver::LoadStepping` / `solver::ArcLength`).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", deny_unknown_fields)]
+pub enum StepsSpec {
+    LoadStepping(LoadStepping),
+    ArcLength(ArcLength),
+}
+
+/// Displacement (and stress resultants) reported at a parametric point at every load level.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Probe {
+    pub name: String,
+    pub point: [f64; 2],
+    /// Also report `u · direction` (e.g. a radial direction); normalised internally.
+    #[serde(default)]
+    pub direction: Option<[f64; 3]>,
+    /// Also report membrane resultants n₁₁, n₂₂, n₁₂ and moments m₁₁, m₂₂, m₁₂ in the local
+    /// Cartesian frame (e₁ along a₁ of the reference surface).
+    #[serde(default)]
+    pub stresses: bool,
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct OutputSpec {
+    /// Write the VTK series.
+    pub vtk: bool,
+    /// Uniform refinements of each parametric triangle for display.
+    pub refine: u32,
+    /// Write `levels.csv`.
+    pub csv: bool,
+}
+
+impl Default for OutputSpec {
+    fn default() -> Self {
+        OutputSpec {
+            vtk: true,
+            refine: 2,
+            csv: true,
+        }
+    }
+}
+
+/// Values of one probe at one load level.
+#[derive(Clone, Debug, Serialize)]
+pub struct ProbeValue {
+    pub name: String,
+    pub u: [f64; 3],
+    pub magnitude: f64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub along: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub membrane: Option<[f64; 3]>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub moments: Option<[f64; 3]>,
+}
+
+#[derive(Clone, Debug, Serialize)]
+pub struct Level {
+    pub lambda: f64,
+    pub iterations: usize,
+    pub probes: Vec<ProbeValue>,
+}
+
+/// The state saved after every converged level (resume with `rkdms run --resume`).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct SavedState {
+    pub scene_title: String,
+    pub full_dofs: usize,
+    pub reduced_dofs: usize,
+    pub lambda: f64,
+    pub u: Vec<f64>,
+}
+
+fn tag_ids(body: &Body, names: &[String], what: &str) -> Result<Vec<u32>> {
+    let mesh = body.basis().mesh();
+    names
+        .iter()
+        .map(|n| {
+            mesh.tag_id(n).ok_or_else(|| {
+                Error::Input(format!(
+                    "constraints: {what} names edge tag '{n}', which the mesh does not have"
+                ))
+            })
+        })
+        .collect()
+}
+
+/// Basis functions at a parametric point (moved a hair inside for bases not evaluable on edges).
+pub fn point_basis(basis: &dyn Basis, p: [f64; 2], what: &str) -> Result<BasisPoint> {
+    let v = Vec2::new(p[0], p[1]);
+    let mesh = basis.mesh();
+    let t = mesh.locate_closed(&v).map_err(|_| {
+        Error::Input(format!(
+            "{what}: parametric point ({}, {}) lies outside the mesh",
+            p[0], p[1]
+        ))
+    })?;
+    let mut x = v;
+    if !basis.evaluable_on_edges() {
+        let [a, b, c] = mesh.triangle_points(t);
+        x = v + 1e-4 * ((a + b + c) / 3.0 - v);
+    }
+    let mut bp = BasisPoint::default();
+    basis.eval(t, &x, &mut bp)?;
+    Ok(bp)
+}
+
+fn constraint_rows(body: &Body, specs: &[ConstraintSpec]) -> Result<Vec<ConstraintRow>> {
+    let basis = body.basis();
+    let pts = EdgePoints::for_basis(basis);
+    let zero = |_: &Vec2| 0.0;
+    let mut rows = Vec::new();
+    let mut push = |tags: &[u32], q: EdgeQuantity, c: usize| -> Result<()> {
+        rows.extend(edge_rows(basis, tags, q, c, 3, &zero, &pts)?);
+        Ok(())
+    };
+    let mut point_rows = Vec::new();
+    let mut rotation = Vec::new();
+    for s in specs {
+        match s {
+            ConstraintSpec::Fix { edges, components } => {
+                let t = tag_ids(body, edges, "fix")?;
+                for c in components {
+                    push(&t, EdgeQuantity::Value, c.index())?;
+                }
+            }
+            ConstraintSpec::SimplySupported { edges } => {
+                let t = tag_ids(body, edges, "simply_supported")?;
+                for c in 0..3 {
+                    push(&t, EdgeQuantity::Value, c)?;
+                }
+            }
+            ConstraintSpec::Symmetry { edges, normal } => {
+                let t = tag_ids(body, edges, "symmetry")?;
+                push(&t, EdgeQuantity::Value, normal.index())?;
+                rotation.extend(t);
+            }
+            ConstraintSpec::Clamp { edges } => {
+                let t = tag_ids(body, edges, "clamp")?;
+                for c in 0..3 {
+                    push(&t, EdgeQuantity::Value, c)?;
+                }
+                rotation.extend(t);
+            }
+            ConstraintSpec::FixPoint { point, components } => {
+                let bp = point_basis(basis, *point, "fix_point")?;
+                for c in components {
+                    let entries = (0..bp.len())
+                        .filter(|&i| bp.value[i] != 0.0)
+                        .map(|i| (3 * bp.nodes[i] as usize + c.index(), bp.value[i]))
+                        .collect();
+                    point_rows.push((entries, 0.0));
+                }
+            }
+        }
+    }
+    rotation.sort_unstable();
+    rotation.dedup();
+    rows.extend(rotation_rows(body, &rotation, &pts)?);
+    rows.extend(point_rows);
+    Ok(rows)
+}
+
+/// `N·∂u/∂ν = 0` at the edge sample points of the tagged edges: no rotation about the edge.
+/// N is the unit normal of the discrete reference surface at the point.
+fn rotation_rows(body: &Body, tags: &[u32], pts: &EdgePoints) -> Result<Vec<ConstraintRow>> {
+    let basis = body.basis();
+    let mesh = basis.mesh();
+    let x0 = &body.model.x0;
+    let mut rows = Vec::new();
+    let mut bp = BasisPoint::default();
+    for e in mesh.boundary_edges() {
+        if !tags.contains(&mesh.edge_tag[e]) {
+            continue;
+        }
+        let (t, nu, xs) = crate::constraints::edge_sample_points(basis, e, pts)?;
+        for p in xs {
+            basis.eval(t, &p, &mut bp)?;
+            let (mut a1, mut a2) = ([0.0; 3], [0.0; 3]);
+            for (i, &a) in bp.nodes.iter().enumerate() {
+                for c in 0..3 {
+                    a1[c] += bp.grad[i][0] * x0[a as usize][c];
+                    a2[c] += bp.grad[i][1] * x0[a as usize][c];
+                }
+            }
+            let n = [
+                a1[1] * a2[2] - a1[2] * a2[1],
+                a1[2] * a2[0] - a1[0] * a2[2],
+                a1[0] * a2[1] - a1[1] * a2[0],
+            ];
+            let len = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
+            if !(len.is_finite() && len > 0.0) {
+                return Err(Error::Mesh(format!(
+                    "degenerate reference surface at edge point ({}, {})",
+                    p.x, p.y
+                )));
+            }
+            let mut entries = Vec::new();
+            for (i, &a) in bp.nodes.iter().enumerate() {
+                let s = bp.grad[i][0] * nu.x + bp.grad[i][1] * nu.y;
+                for c in 0..3 {
+                    let w = s * n[c] / len;
+                    if w.abs() > 1e-14 * s.abs().max(1e-300) {
+                        entries.push((3 * a as usize + c, w));
+                    }
+                }
+            }
+            rows.push((entries, 0.0));
+        }
+    }
+    Ok(rows)
+}
+
+/// Reference load vector (full DOF space) and the follower pressure per unit λ.
+fn load_vector(
+    body: &Body,
+    material: &MaterialSpec,
+    loads: &[LoadSpec],
+) -> Result<(Vec<f64>, f64)> {
+    let model = &body.model;
+    let table = &model.table;
+    let mut f = vec![0.0; model.num_dofs()];
+    let mut follower = 0.0;
+    let add = |f: &mut Vec<f64>, g: Vec<f64>| f.iter_mut().zip(g).for_each(|(a, b)| *a += b);
+    for l in loads {
+        match l {
+            LoadSpec::Surface { force } => add(&mut f, model.dead_load(*force)),
+            LoadSpec::SelfWeight { gravity } => {
+                let rho = material.density.ok_or_else(|| {
+                    Error::Input("loads: self_weight needs material.density".into())
+                })?;
+                let w = rho * model.material.thickness();
+                add(&mut f, model.dead_load(gravity.map(|g| w * g)));
+            }
+            LoadSpec::Pressure {
+                value,
+                follower: true,
+            } => follower += value,
+            LoadSpec::Pressure {
+                value,
+                follower: false,
+            } => {
+                for q in 0..table.num_points() {
+                    let r = model.reference_point(q);
+                    let n = r.n0();
+                    let w = table.qp_w[q] * r.da() * value;
+                    for i in table.functions_at(q) {
+                        let a = table.node[i] as usize;
+                        for c in 0..3 {
+                            f[3 * a + c] += w * table.value[i] * n[c];
+                        }
+                    }
+                }
+            }
+            LoadSpec::Point { point, force } => {
+                let bp = point_basis(body.basis(), *point, "point load")?;
+                for i in 0..bp.len() {
+                    for c in 0..3 {
+                        f[3 * bp.nodes[i] as usize + c] += bp.value[i] * force[c];
+                    }
+                }
+            }
+        }
+        if !f.iter().all(|v| v.is_finite()) || !follower.is_finite() {
+            return Err(Error::Input(format!("loads: non-finite value in {l:?}")));
+        }
+    }
+    Ok((f, follower))
+}
+
+/// Precomputed probe data: basis at the point and the reference geometry there.
+struct ProbeAt {
+    spec: Probe,
+    bp: BasisPoint,
+    reference: Option<RefPoint>,
+}
+
+impl ProbeAt {
+    fn new(body: &Body, spec: &Probe) -> Result<ProbeAt> {
+        let what = format!("probe '{}'", spec.name);
+        let bp = point_basis(body.basis(), spec.point, &what)?;
+        if let Some(d) = spec.direction {
+            let n = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+            if !(n.is_finite() && n > 0.0) {
+                return Err(Error::Input(format!(
+                    "{what}: direction {d:?} has no length"
+                )));
+            }
+        }
+        let reference = if spec.stresses {
+            let x: Vec<[f64; 3]> = bp
+                .nodes
+                .iter()
+                .map(|&a| body.model.x0[a as usize])
+                .collect();
+            Some(RefPoint::new(&bp.grad, &bp.hess, &x)?)
+        } else {
+            None
+        };
+        Ok(ProbeAt {
+            spec: spec.clone(),
+            bp,
+            reference,
+        })
+    }
+
+    fn value(&self, body: &Body, x: &[[f64; 3]]) -> ProbeValue {
+        let mut u = [0.0; 3];
+        for (i, &a) in self.bp.nodes.iter().enumerate() {
+            for c in 0..3 {
+                u[c] += self.bp.value[i] * (x[a as usize][c] - body.model.x0[a as usize][c]);
+            }
+        }
+        let magnitude = (u[0] * u[0] + u[1] * u[1] + u[2] * u[2]).sqrt();
+        let along = self.spec.direction.map(|d| {
+            let n = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+            (u[0] * d[0] + u[1] * d[1] + u[2] * d[2]) / n
+        });
+        let (membrane, moments) = match &self.reference {
+            Some(r) => {
+                let xs: Vec<[f64; 3]> = self.bp.nodes.iter().map(|&a| x[a as usize]).collect();
+                let cur = SurfacePoint::from_control_points(&self.bp.grad, &self.bp.hess, &xs);
+                let m = &body.model.material;
+                let n = m.membrane_resultants(&r.membrane_strain(&cur));
+                let k = m.bending_moments(&r.bending_strain(&cur));
+                (Some([n[0], n[1], n[2]]), Some([k[0], k[1], k[2]]))
+            }
+            None => (None, None),
+        };
+        ProbeValue {
+            name: self.spec.name.clone(),
+            u,
+            magnitude,
+            along,
+            membrane,
+            moments,
+        }
+    }
+
+    fn columns(&self) -> Vec<String> {
+        let n = &self.spec.name;
+        let mut c: Vec<String> = ["ux", "uy", "uz", "u_magnitude"]
+            .iter()
+            .map(|s| format!("{n}.{s}"))
+            .collect();
+        if self.spec.direction.is_some() {
+            c.push(format!("{n}.u_along"));
+        }
+        if self.spec.stresses {
+            for s in ["n11", "n22", "n12", "m11", "m22", "m12"] {
+                c.push(format!("{n}.{s}"));
+            }
+        }
+        c
+    }
+}
+
+fn flat(v: &ProbeValue) -> Vec<f64> {
+    let mut r = vec![v.u[0], v.u[1], v.u[2], v.magnitude];
+    r.extend(v.along);
+    if let (Some(n), Some(m)) = (v.membrane, v.moments) {
+        r.extend(n);
+        r.extend(m);
+    }
+    r
+}
+
+/// Runs the scene from the unloaded state, or from `resume` (a state saved by an earlier run).
+pub fn run_from(
+    scene: &StaticScene,
+    opts: &RunOptions,
+    resume: Option<&SavedState>,
+) -> Result<serde_json::Value> {
+    if scene.analysis != "static" {
+        return Err(Error::Input(format!(
+            "analysis = \"{}\" where \"static\" was expected",
+            scene.analysis
+        )));
+    }
+    let t_start = Instant::now();
+    let body = build_body(
+        &scene.mesh,
+        &scene.map,
+        &scene.basis,
+        &scene.material,
+        scene.control_points,
+        &opts.base,
+    )?;
+    let t_build = t_start.elapsed();
+    let rows = constraint_rows(&body, &scene.constraints)?;
+    let (f_ref, follower) = load_vector(&body, &scene.material, &scene.loads)?;
+    if f_ref.iter().all(|v| *v == 0.0) && follower == 0.0 {
+        return Err(Error::Input("loads: the scene applies no load".into()));
+    }
+    let probes: Vec<ProbeAt> = scene
+        .probes
+        .iter()
+        .map(|p| ProbeAt::new(&body, p))
+        .collect::<Result<_>>()?;
+    let mut sys = ShellStatic::new(&body.model, &rows, f_ref)?;
+    sys.follower_pressure = follower;
+    let check_rigid = check_no_rigid_modes(&mut sys);
+    check_rigid?;
+
+    std::fs::create_dir_all(&opts.out).map_err(|e| crate::output::io_err(&opts.out, e))?;
+    let mut header = vec!["lambda".to_string(), "iterations".to_string()];
+    for p in &probes {
+        header.extend(p.columns());
+    }
+    let header_refs: Vec<&str> = header.iter().map(|s| s.as_str()).collect();
+    let mut csv = if scene.output.csv {
+        Some(CsvWriter::create(
+            &opts.out.join("levels.csv"),
+            &header_refs,
+        )?)
+    } else {
+        None
+    };
+    let sampler = if scene.output.vtk {
+        Some(SurfaceSampler::new(body.basis(), scene.output.refine)?)
+    } else {
+        None
+    };
+    let mut pvd = if scene.output.vtk {
+        Some(Pvd::new(&opts.out, "shell")?)
+    } else {
+        None
+    };
+    let full_dofs = body.model.num_dofs();
+    let reduced_dofs = sys.dim();
+    if let Some(s) = resume
+        && (s.full_dofs != full_dofs || s.reduced_dofs != reduced_dofs || s.u.len() != reduced_dofs)
+    {
+        return Err(Error::Input(format!(
+            "resume: the saved state has {} / {} DOFs, this scene {} / {} (full / reduced)",
+            s.full_dofs, s.reduced_dofs, full_dofs, reduced_dofs
+        )));
+    }
+    let lambda_end = match &scene.steps {
+        StepsSpec::LoadStepping(s) => s.lambda_end,
+        StepsSpec::ArcLength(s) => s.lambda_end,
+    };
+    let bar = if opts.progress {
+        let b = indicatif::ProgressBar::new(1000);
+        b.set_style(
+            indicatif::ProgressStyle::with_template("{elapsed_precise} [{bar:40}] λ = {msg}")
+                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+        );
+        Some(b)
+    } else {
+        None
+    };
+
+    let mut levels = Vec::new();
+    let mut io_error: Option<Error> = None;
+    let state_path = opts.out.join("state.json");
+    let title = scene.title.clone();
+    // The driver owns the system mutably; positions only need the elimination and X.
+    let elim = sys.elim.clone();
+    let positions = |u: &[f64]| -> Vec<[f64; 3]> {
+        let full = elim.expand(u);
+        body.model
+            .x0
+            .iter()
+            .enumerate()
+            .map(|(a, x)| {
+                [
+                    x[0] + full[3 * a],
+                    x[1] + full[3 * a + 1],
+                    x[2] + full[3 * a + 2],
+                ]
+            })
+            .collect()
+    };
+    let mut on_point = |p: &PathPoint| -> ControlFlow<()> {
+        let x = positions(&p.u);
+        let values: Vec<ProbeValue> = probes.iter().map(|pr| pr.value(&body, &x)).collect();
+        let mut result = Ok(());
+        if let Some(w) = csv.as_mut() {
+            let mut row = vec![p.lambda, p.iterations as f64];
+            for v in &values {
+                row.extend(flat(v));
+            }
+            result = w.row(&row);
+        }
+        if result.is_ok()
+            && let (Some(s), Some(pv)) = (&sampler, pvd.as_mut())
+        {
+            let pos = s.map(&x);
+            let x0 = s.map(&body.model.x0);
+            let u: Vec<[f64; 3]> = pos
+                .iter()
+                .zip(&x0)
+                .map(|(a, b)| [a[0] - b[0], a[1] - b[1], a[2] - b[2]])
+                .collect();
+            result = pv
+                .add(
+                    p.lambda,
+                    &pos,
+                    &s.triangles,
+                    &[PointField::Vector("displacement", &u)],
+                )
+                .map(|_| ());
+        }
+        if result.is_ok() {
+            let saved = SavedState {
+                scene_title: title.clone(),
+                full_dofs,
+                reduced_dofs,
+                lambda: p.lambda,
+                u: p.u.clone(),
+            };
+            result = serde_json::to_string(&saved)
+                .map_err(|e| Error::Input(e.to_string()))
+                .and_then(|s| {
+                    std::fs::write(&state_path, s)
+                        .map_err(|e| crate::output::io_err(&state_path, e))
+                });
+        }
+        if let Some(b) = &bar {
+            b.set_position((1000.0 * (p.lambda / lambda_end).clamp(0.0, 1.0)) as u64);
+            b.set_message(format!("{:.6}", p.lambda));
+        }
+        levels.push(Level {
+            lambda: p.lambda,
+            iterations: p.iterations,
+            probes: values,
+        });
+        match result {
+            Ok(()) => ControlFlow::Continue(()),
+            Err(e) => {
+                io_error = Some(e);
+                ControlFlow::Break(())
+            }
+        }
+    };
+    let (u0, l0) = match resume {
+        Some(s) => (s.u.clone(), s.lambda),
+        None => (vec![0.0; reduced_dofs], 0.0),
+    };
+    let t_solve = Instant::now();
+    let result = match &scene.steps {
+        StepsSpec::LoadStepping(s) => s.resume(&mut sys, &u0, l0, &scene.newton, &mut on_point),
+        StepsSpec::ArcLength(s) => s.resume(&mut sys, &u0, l0, None, &scene.newton, &mut on_point),
+    };
+    if let Some(b) = &bar {
+        b.finish_and_clear();
+    }
+    if let Some(e) = io_error {
+        return Err(e);
+    }
+    let failure = result.err().map(|f| {
+        format!(
+            "{f}; the last converged state (lambda = {}) is saved in {}",
+            f.last_converged.lambda,
+            state_path.display()
+        )
+    });
+    let times = &sys.times;
+    let summary = serde_json::json!({
+        "title": scene.title,
+        "analysis": "static",
+        "basis": body.basis().name(),
+        "quadrature": scene.basis.rule()?.to_string(),
+        "dofs": full_dofs,
+        "free_dofs": reduced_dofs,
+        "constraint_rows": rows.len(),
+        "converged": failure.is_none(),
+        "failure": failure,
+        "lambda_end": lambda_end,
+        "levels": levels,
+        "seconds": {
+            "build": t_build.as_secs_f64(),
+            "assembly": times.assembly.as_secs_f64(),
+            "factorization": times.factorization.as_secs_f64(),
+            "solve": times.solve.as_secs_f64(),
+            "path": t_solve.elapsed().as_secs_f64(),
+            "total": t_start.elapsed().as_secs_f64(),
+        },
+        "factorizations": times.factorizations,
+        "residuals": times.residuals,
+        "output": opts.out.display().to_string(),
+    });
+    if let Some(f) = summary["failure"].as_str() {
+        return Err(Error::Linalg(format!(
+            "{f}\n(partial results in {})",
+            opts.out.display()
+        )));
+    }
+    Ok(summary)
+}
+
+/// Runs a static scene from the unloaded state.
+pub fn run(scene: &StaticScene, opts: &RunOptions) -> Result<serde_json::Value> {
+    match &opts.resume {
+        Some(p) => run_from(scene, opts, Some(&read_state(p)?)),
+        None => run_from(scene, opts, None),
+    }
+}
+
+/// Reads a state written by an earlier run.
+pub fn read_state(path: &Path) -> Result<SavedState> {
+    let text = std::fs::read_to_string(path).map_err(|e| crate::output::io_err(path, e))?;
+    serde_json::from_str(&text).map_err(|e| super::json_error(&path.display().to_string(), &e))
+}
+
+/// The constraints must remove every rigid-body mode: the unloaded tangent must be positive
+/// definite. A singular tangent is reported as a constraint problem, not a solver failure.
+fn check_no_rigid_modes(sys: &mut ShellStatic) -> Result<()> {
+    let u = vec![0.0; sys.dim()];
+    sys.factor_tangent(&u, 0.0).map_err(|e| {
+        Error::Input(format!(
+            "constraints: the unloaded stiffness is singular ({e}); the constraints leave a \
+             rigid-body or mechanism mode free"
+        ))
+    })
 }

@@ -15,7 +15,7 @@ use std::fmt;
 /// `divergence_factor` over the first one, a correction that is not smaller than
 /// `max_contraction` times the previous one, or a trial state the model refuses.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct NewtonParams {
     /// Maximum number of Newton corrections (tangent solves). Default 25.
     pub max_iterations: usize,

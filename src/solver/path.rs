@@ -117,7 +117,7 @@ pub type PathResult = std::result::Result<Vec<PathPoint>, Box<PathFailure>>;
 /// `min_increment` the run stops with a [`PathFailure`]. The last increment is shortened to land
 /// on `lambda_end` exactly. Load control cannot pass a limit point.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct LoadStepping {
     /// First load increment |Δλ|. Default 0.1.
     pub initial_increment: f64,
@@ -163,7 +163,7 @@ impl Default for LoadStepping {
 /// step is then pulled onto `lambda_end` exactly by a Newton solve from the interpolated state
 /// (kept as is if that fails).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct ArcLength {
     /// First arc length Δs (in the norm `√(‖Δu‖² + ψ²Δλ²‖f_ref‖²)`). Default 0.1.
     pub initial_length: f64,
@@ -208,7 +208,7 @@ impl Default for ArcLength {
 /// Passes load limit points; fails at limit points of `u[dof]` itself (snap-back in that
 /// component). Step adaptation as in [`LoadStepping`]; the last increment lands on `target`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct DisplacementControl {
     /// The controlled component of `u`.
     pub dof: usize,

@@ -1,0 +1,216 @@
+//! Scene files: strict parsing with positions in errors, static runs against closed forms,
+//! saved state and resume, bad input reported before any solve.
+
+use rkdms::scene::{self, RunOptions, Scene};
+use std::path::PathBuf;
+
+fn opts(name: &str) -> RunOptions {
+    let out = std::env::temp_dir().join(format!("rkdms_scene_{}_{name}", std::process::id()));
+    RunOptions {
+        out,
+        base: PathBuf::from("."),
+        progress: false,
+        resume: None,
+    }
+}
+
+/// The clamped quarter plate of `scenes/clamped_plate.json` on an `n × n × 2` mesh.
+fn clamped(n: usize, lambda_end: f64, step: f64, extra: &str) -> String {
+    format!(
+        r#"{{
+  "analysis": "static",
+  "mesh": {{"rectangle": {{"nx": {n}, "ny": {n}, "size": [10.0, 10.0]}}}},
+  "map": {{"plane": {{}}}},
+  "material": {{"young": 12.0, "poisson": 0.0, "thickness": 1.0}},
+  "constraints": [
+    {{"clamp": {{"edges": ["right", "top"]}}}},
+    {{"symmetry": {{"edges": ["left"], "normal": "x"}}}},
+    {{"symmetry": {{"edges": ["bottom"], "normal": "y"}}}}
+  ],
+  "loads": [{{"surface": {{"force": [0.0, 0.0, 1e-4]}}}}],
+  "steps": {{"load_stepping": {{"lambda_end": {lambda_end}, "initial_increment": {step}, "max_increment": {step}{extra}}}}},
+  "probes": [{{"name": "O", "point": [0.0, 0.0]}}],
+  "output": {{"refine": 1}}
+}}"#
+    )
+}
+
+fn err(text: &str) -> String {
+    match scene::parse(text, "t.json") {
+        Ok(_) => panic!("accepted: {text}"),
+        Err(e) => e.to_string(),
+    }
+}
+
+#[test]
+fn unknown_keys_and_bad_values_are_named_with_their_line() {
+    let good = clamped(2, 1.0, 1.0, "");
+    assert!(matches!(
+        scene::parse(&good, "t.json").unwrap(),
+        Scene::Static(_)
+    ));
+    let e = err(&good.replace("\"thickness\"", "\"thicknes\""));
+    assert!(e.contains("t.json:5:") && e.contains("thicknes"), "{e}");
+    let e = err(&good.replace("\"clamp\"", "\"clmp\""));
+    assert!(e.contains("t.json:7:") && e.contains("clmp"), "{e}");
+    let e = err(&good.replace("\"initial_increment\"", "\"initial_incr\""));
+    assert!(
+        e.contains("t.json:12:") && e.contains("initial_incr"),
+        "{e}"
+    );
+    let e = err(&good.replace("\"x\"}", "\"w\"}"));
+    assert!(e.contains("t.json:8:") && e.contains("`w`"), "{e}");
+    let e = err("{\"analysis\": \"static\",\n \"mesh\": 3}");
+    assert!(e.contains("t.json:2:"), "{e}");
+    let missing = scene::load(std::path::Path::new("/nonexistent/scene.json"));
+    assert!(
+        missing
+            .err()
+            .unwrap()
+            .to_string()
+            .contains("/nonexistent/scene.json")
+    );
+}
+
+fn run_text(text: &str, o: &RunOptions) -> rkdms::Result<serde_json::Value> {
+    scene::run(&scene::parse(text, "t.json")?, o)
+}
+
+#[test]
+fn small_load_deflection_of_the_clamped_plate_converges_to_the_kirchhoff_solution() {
+    // Linear regime (q̄ = 1): w/h = 0.020245 q̄ (Timoshenko & Woinowsky-Krieger). Measured with
+    // this scene: relative error −18.6 % (4 × 4 × 2), −4.0 % (8 × 8), −2.4 % (10 × 10), i.e.
+    // second order. A wrong boundary condition does not converge to the reference (symmetry by
+    // fixing ∂u_x/∂x instead of the rotation gave 2.3375 against 2.1847 at q̄ = 375 on mesh II).
+    let mut errors = Vec::new();
+    for n in [4, 8] {
+        let o = opts(&format!("linear{n}"));
+        let s = run_text(&clamped(n, 1.0, 1.0, ""), &o).unwrap();
+        let w = s["levels"].as_array().unwrap().last().unwrap()["probes"][0]["u"][2]
+            .as_f64()
+            .unwrap();
+        errors.push(((w - 0.020245) / 0.020245).abs());
+        let nodes = (n + 1) * (n + 1) + 3 * n * n + 2 * n;
+        assert_eq!(s["dofs"].as_u64().unwrap() as usize, 3 * nodes);
+        // Result files: one CSV row and one VTK frame per level (start + 1 step).
+        let csv = std::fs::read_to_string(o.out.join("levels.csv")).unwrap();
+        assert_eq!(csv.lines().count(), 3);
+        assert!(
+            csv.lines()
+                .next()
+                .unwrap()
+                .starts_with("lambda,iterations,O.ux")
+        );
+        let pvd = std::fs::read_to_string(o.out.join("shell.pvd")).unwrap();
+        assert_eq!(pvd.matches("<DataSet").count(), 2);
+        assert!(o.out.join("shell_00001.vtu").exists());
+        std::fs::remove_dir_all(&o.out).ok();
+    }
+    assert!(errors[1] < 0.05, "errors {errors:?}");
+    assert!(
+        errors[0] / errors[1] > 3.5,
+        "rate below 1.8: errors {errors:?}"
+    );
+}
+
+#[test]
+fn a_stopped_run_saves_its_state_and_resumes_to_the_same_answer() {
+    let full = opts("full");
+    let a = run_text(&clamped(3, 200.0, 50.0, ""), &full).unwrap();
+    let w_full = a["levels"].as_array().unwrap().last().unwrap()["probes"][0]["u"][2]
+        .as_f64()
+        .unwrap();
+    // Stop after two steps (max_steps), then resume from the saved state.
+    let mut part = opts("part");
+    let text = clamped(3, 200.0, 50.0, ", \"max_steps\": 2");
+    let e = run_text(&text, &part).err().unwrap().to_string();
+    assert!(
+        e.contains("state.json") && e.contains("lambda = 100"),
+        "{e}"
+    );
+    part.resume = Some(part.out.join("state.json"));
+    let b = run_text(&clamped(3, 200.0, 50.0, ""), &part).unwrap();
+    let levels = b["levels"].as_array().unwrap();
+    assert_eq!(levels[0]["lambda"].as_f64().unwrap(), 100.0);
+    assert_eq!(
+        levels[0]["iterations"].as_u64().unwrap(),
+        0,
+        "saved state is converged"
+    );
+    let w_res = levels.last().unwrap()["probes"][0]["u"][2]
+        .as_f64()
+        .unwrap();
+    assert!(
+        (w_res - w_full).abs() < 1e-9 * w_full.abs(),
+        "{w_res} vs {w_full}"
+    );
+    // A state from another discretisation is refused.
+    let mut other = opts("other");
+    other.resume = part.resume.clone();
+    let e = run_text(&clamped(4, 200.0, 50.0, ""), &other)
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(e.contains("resume: the saved state has"), "{e}");
+    for o in [&full, &part, &other] {
+        std::fs::remove_dir_all(&o.out).ok();
+    }
+}
+
+#[test]
+fn bad_models_are_reported_before_solving() {
+    let o = opts("bad");
+    let base = clamped(2, 1.0, 1.0, "");
+    // No constraints: rigid-body modes.
+    let free = base.replace(
+        r#"{"clamp": {"edges": ["right", "top"]}},
+    {"symmetry": {"edges": ["left"], "normal": "x"}},
+    {"symmetry": {"edges": ["bottom"], "normal": "y"}}"#,
+        "",
+    );
+    let e = run_text(&free, &o).err().unwrap().to_string();
+    assert!(e.contains("rigid-body"), "{e}");
+    let e = run_text(&base.replace("\"bottom\"]", "\"bottm\"]"), &o)
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(e.contains("'bottm'"), "{e}");
+    let e = run_text(&base.replace("[0.0, 0.0]}]", "[11.0, 0.0]}]"), &o)
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(e.contains("probe 'O'") && e.contains("outside"), "{e}");
+    let e = run_text(
+        &base.replace("\"thickness\": 1.0", "\"thickness\": 0.0"),
+        &o,
+    )
+    .err()
+    .unwrap()
+    .to_string();
+    assert!(e.contains("thickness"), "{e}");
+    let e = run_text(&base.replace("\"poisson\": 0.0", "\"poisson\": 0.5"), &o)
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(e.contains("Poisson"), "{e}");
+    let e = run_text(&base.replace("1e-4]", "0.0]"), &o)
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(e.contains("no load"), "{e}");
+    std::fs::remove_dir_all(&o.out).ok();
+}
+
+#[test]
+fn every_shipped_scene_parses() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes");
+    let mut n = 0;
+    for entry in std::fs::read_dir(&dir).unwrap() {
+        let p = entry.unwrap().path();
+        if p.extension().is_some_and(|e| e == "json") {
+            scene::load(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+            n += 1;
+        }
+    }
+    assert!(n >= 1);
+}
