@@ -214,3 +214,54 @@ fn every_shipped_scene_parses() {
     }
     assert!(n >= 1);
 }
+
+#[test]
+fn control_points_from_a_file_reproduce_the_mapped_geometry() {
+    // The same plate with its reference control points written to a file and read back.
+    let o = opts("cpfile");
+    let text = clamped(4, 1.0, 1.0, "");
+    let a = run_text(&text, &o).unwrap();
+    let w_map = a["levels"][1]["probes"][0]["u"][2].as_f64().unwrap();
+    let body = rkdms::scene::common::build_body(
+        &serde_json::from_str(r#"{"rectangle": {"nx": 4, "ny": 4, "size": [10.0, 10.0]}}"#)
+            .unwrap(),
+        &serde_json::from_str(r#"{"plane": {}}"#).unwrap(),
+        &Default::default(),
+        &serde_json::from_str(r#"{"young": 12.0, "poisson": 0.0, "thickness": 1.0}"#).unwrap(),
+        Default::default(),
+        std::path::Path::new("."),
+    )
+    .unwrap();
+    let cp = o.out.join("reference.txt");
+    rkdms::scene::common::write_control_points(&cp, &body.model.x0).unwrap();
+    let from_file = text.replace(
+        r#""map": {"plane": {}}"#,
+        &format!(
+            r#""map": {{"control_points_file": {{"path": "{}"}}}}"#,
+            cp.display()
+        ),
+    );
+    let b = run_text(&from_file, &o).unwrap();
+    let w_file = b["levels"][1]["probes"][0]["u"][2].as_f64().unwrap();
+    assert_eq!(w_map, w_file);
+    let deformed = rkdms::scene::common::read_control_points(
+        &o.out.join("final_control_points.txt"),
+        body.model.x0.len(),
+    )
+    .unwrap();
+    assert!(
+        deformed.iter().any(|p| p[2] > 0.01),
+        "final file holds the deformed state"
+    );
+    // Errors name the file and line.
+    std::fs::write(&cp, "0 0 0\n1 2\n").unwrap();
+    let e = run_text(&from_file, &o).err().unwrap().to_string();
+    assert!(
+        e.contains("reference.txt:2:") && e.contains("three finite numbers"),
+        "{e}"
+    );
+    std::fs::write(&cp, "0 0 0\n").unwrap();
+    let e = run_text(&from_file, &o).err().unwrap().to_string();
+    assert!(e.contains("1 control points for a mesh with"), "{e}");
+    std::fs::remove_dir_all(&o.out).ok();
+}

@@ -119,6 +119,10 @@ pub enum MapSpec {
     },
     /// Octant of a sphere on the triangle (0,0), (πR/2, 0), (πR/2, πR/2) (paper Eq. 41).
     Octant { radius: f64 },
+    /// Control points read from a text file (relative to the scene): one `x y z` line per node,
+    /// vertices first, then edges, in the mesh's numbering; `#` starts a comment. Static runs
+    /// write their final configuration in this format (`final_control_points.txt`).
+    ControlPointsFile { path: String },
 }
 
 fn one() -> f64 {
@@ -126,6 +130,7 @@ fn one() -> f64 {
 }
 
 impl MapSpec {
+    /// The analytic map (an error for [`MapSpec::ControlPointsFile`], which has none).
     pub fn build(&self) -> Result<Box<dyn SurfaceMap + Send>> {
         let pos = |name: &str, v: f64| {
             if v.is_finite() && v > 0.0 {
@@ -158,8 +163,57 @@ impl MapSpec {
             MapSpec::Octant { radius } => Box::new(geometry::Octant {
                 radius: pos("radius", *radius)?,
             }),
+            MapSpec::ControlPointsFile { path } => {
+                return Err(Error::Input(format!(
+                    "map: control points from '{path}' have no analytic map"
+                )));
+            }
         })
     }
+}
+
+/// Reads control points written by [`write_control_points`] (or by hand).
+pub fn read_control_points(path: &Path, expected: usize) -> Result<Vec<[f64; 3]>> {
+    let origin = path.display().to_string();
+    let text = std::fs::read_to_string(path).map_err(|e| Error::Io {
+        path: origin.clone(),
+        msg: e.to_string(),
+    })?;
+    let mut out = Vec::with_capacity(expected);
+    for (i, line) in text.lines().enumerate() {
+        let body = line.split('#').next().unwrap_or("").trim();
+        if body.is_empty() {
+            continue;
+        }
+        let v: Vec<&str> = body.split_whitespace().collect();
+        let parsed: Vec<f64> = v.iter().filter_map(|w| w.parse().ok()).collect();
+        if v.len() != 3 || parsed.len() != 3 || !parsed.iter().all(|x| x.is_finite()) {
+            return Err(Error::Input(format!(
+                "{origin}:{}: expected three finite numbers 'x y z', found '{body}'",
+                i + 1
+            )));
+        }
+        out.push([parsed[0], parsed[1], parsed[2]]);
+    }
+    if out.len() != expected {
+        return Err(Error::Input(format!(
+            "{origin}: {} control points for a mesh with {expected} nodes (vertices + edges)",
+            out.len()
+        )));
+    }
+    Ok(out)
+}
+
+/// Writes control points, one `x y z` line per node, in round-trip precision.
+pub fn write_control_points(path: &Path, x: &[[f64; 3]]) -> Result<()> {
+    let mut s = String::from("# rkdms control points: x y z per node (vertices, then edges)\n");
+    for p in x {
+        s.push_str(&format!("{:?} {:?} {:?}\n", p[0], p[1], p[2]));
+    }
+    std::fs::write(path, s).map_err(|e| Error::Io {
+        path: path.display().to_string(),
+        msg: e.to_string(),
+    })
 }
 
 /// Basis and quadrature. Omitted fields take the study's defaults (DMS, ρ = 0.4, cells-deg2).
@@ -273,6 +327,14 @@ pub fn build_body(
     let built = basis.build(mesh)?;
     let rule = basis.rule()?;
     let table = built.table(&rule)?;
+    if let MapSpec::ControlPointsFile { path } = map {
+        let x0 = read_control_points(&base.join(path), built.basis().num_functions())?;
+        let model = ShellModel::new(table, x0, material)?;
+        return Ok(Body {
+            basis: built,
+            model,
+        });
+    }
     let surface = map.build()?;
     let x0 = match control_points {
         ControlPoints::QuasiInterpolant => geometry::control_points_qi(built.basis(), &*surface),

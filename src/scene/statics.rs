@@ -638,6 +638,10 @@ pub fn run_from(
             b.set_position((1000.0 * (p.lambda / lambda_end).clamp(0.0, 1.0)) as u64);
             b.set_message(format!("{:.6}", p.lambda));
         }
+        if result.is_ok() {
+            let path = opts.out.join("final_control_points.txt");
+            result = super::common::write_control_points(&path, &x);
+        }
         levels.push(Level {
             lambda: p.lambda,
             iterations: p.iterations,
