@@ -20,8 +20,10 @@
 pub mod basis;
 pub mod cases;
 pub mod constraints;
+pub mod dynamics;
 pub mod error;
 pub mod geom;
+pub mod integrator;
 pub mod linalg;
 pub mod mesh;
 pub mod output;

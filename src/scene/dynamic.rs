@@ -1,15 +1,414 @@
-//! Placeholder until the dynamic scene runner lands (this session); every run is an error that says so.
+//! Dynamic scenes (`"analysis": "dynamic"`): shell bodies with rigid placements, spherical
+//! joints, gravity along −z, named output points and the generalized-α settings.
+//!
+//! Units SI. Parametric points are given either absolutely (`{"param": [ξ, η]}`) or as fractions
+//! of the body's parametric bounding box (`{"fraction": [s, t]}`), so that a change of radius or
+//! mesh keeps their meaning. A placement rotates the reference body (a matrix, or the rotation
+//! that maps three of its points onto a similar target triangle) and moves an anchor point of it
+//! to a position or onto an already placed point of an earlier body.
 
 use super::RunOptions;
+use super::common::{BasisSpec, ControlPoints, MapSpec, MaterialSpec, MeshSpec};
 use crate::error::{Error, Result};
-use serde::Deserialize;
+use crate::integrator::{Adaptive, NewtonOptions};
+use serde::{Deserialize, Serialize};
 
-#[derive(Debug, Deserialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct DynamicScene {
+    /// Must be `"dynamic"`.
     pub analysis: String,
+    pub bodies: Vec<BodySpec>,
+    #[serde(default)]
+    pub joints: Vec<JointSpec>,
+    /// Gravitational acceleration magnitude (m/s²), along −z.
+    #[serde(default = "d_gravity")]
+    pub gravity: f64,
+    /// Named points; `A`, `B`, `C`, `D` are required by the simulation API (A must be the point of
+    /// a ground joint: the pivot).
+    pub points: std::collections::BTreeMap<String, PointSpec>,
+    pub integrator: IntegratorSpec,
+    #[serde(default)]
+    pub output: OutputSpec,
 }
 
-pub fn run(_scene: &DynamicScene, _opts: &RunOptions) -> Result<serde_json::Value> {
-    Err(Error::Input("dynamic scenes cannot be run yet".into()))
+fn d_gravity() -> f64 {
+    9.81
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BodySpec {
+    pub name: String,
+    pub mesh: MeshSpec,
+    pub map: MapSpec,
+    #[serde(default)]
+    pub basis: BasisSpec,
+    /// Material; `density` (kg/m³) is required.
+    pub material: MaterialSpec,
+    #[serde(default)]
+    pub control_points: ControlPoints,
+    /// Quadrature rule of the mass integral (default `cells-deg4`).
+    #[serde(default)]
+    pub mass_quadrature: Option<String>,
+    #[serde(default)]
+    pub placement: Option<PlacementSpec>,
+}
+
+/// A parametric point of a body.
+#[derive(Clone, Copy, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(rename_all = "snake_case", deny_unknown_fields)]
+pub enum Param {
+    Param([f64; 2]),
+    /// Fractions of the parametric bounding box: origin + s·width, + t·height.
+    Fraction([f64; 2]),
+}
+
+/// A point of a named body.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct PointSpec {
+    pub body: String,
+    pub at: Param,
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlacementSpec {
+    pub rotation: RotationSpec,
+    /// The point of this body that is moved to `to`.
+    pub anchor: Param,
+    pub to: TargetSpec,
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", deny_unknown_fields)]
+pub enum RotationSpec {
+    /// Row-major proper orthogonal matrix.
+    Matrix([[f64; 3]; 3]),
+    /// The rotation taking the exact mapped positions of three body points onto a similar
+    /// triangle `to` (any scale and position; only its shape and orientation matter).
+    Points { from: [Param; 3], to: [[f64; 3]; 3] },
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", deny_unknown_fields)]
+pub enum TargetSpec {
+    Position([f64; 3]),
+    /// A point of an earlier (already placed) body.
+    Point(PointSpec),
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", deny_unknown_fields)]
+pub enum JointSpec {
+    /// Spherical joint of a body point to ground; `position` defaults to the point's initial
+    /// position.
+    Ground {
+        point: PointSpec,
+        #[serde(default)]
+        position: Option<[f64; 3]>,
+    },
+    /// Spherical joint between points of two bodies.
+    Bodies { a: PointSpec, b: PointSpec },
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct IntegratorSpec {
+    /// Spectral radius at infinite step, in [0, 1] (default 0.9, dynamics notes §6).
+    #[serde(default = "d_rho")]
+    pub rho_inf: f64,
+    /// Maximum internal step (s).
+    pub step: f64,
+    /// End time of `rkdms run` (s).
+    pub t_end: f64,
+    #[serde(default)]
+    pub newton: NewtonOptions,
+    /// Adaptive step control (absent: fixed steps of at most `step`).
+    #[serde(default)]
+    pub adaptive: Option<Adaptive>,
+}
+
+fn d_rho() -> f64 {
+    0.9
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OutputSpec {
+    /// Time-series CSV (`series.csv`).
+    #[serde(default = "d_true")]
+    pub csv: bool,
+    /// Write a VTK frame every k steps (0: none).
+    #[serde(default = "d_vtk_every")]
+    pub vtk_every: usize,
+    /// Subdivision level of the display triangulation.
+    #[serde(default = "d_vtk_level")]
+    pub vtk_level: u32,
+    /// z_D(t) and energy charts (PNG + SVG).
+    #[serde(default = "d_true")]
+    pub plots: bool,
+}
+
+fn d_true() -> bool {
+    true
+}
+fn d_vtk_every() -> usize {
+    20
+}
+fn d_vtk_level() -> u32 {
+    2
+}
+
+impl Default for OutputSpec {
+    fn default() -> Self {
+        OutputSpec {
+            csv: true,
+            vtk_every: d_vtk_every(),
+            vtk_level: d_vtk_level(),
+            plots: true,
+        }
+    }
+}
+
+/// Parameter overrides (None keeps the scene's value); applied to every body.
+#[derive(Clone, Debug, Default, Serialize, Deserialize, PartialEq)]
+pub struct Overrides {
+    pub young: Option<f64>,
+    pub poisson: Option<f64>,
+    pub density: Option<f64>,
+    pub radius: Option<f64>,
+    pub thickness: Option<f64>,
+    /// Magnitude (m/s²), along −z.
+    pub gravity: Option<f64>,
+    pub rho_inf: Option<f64>,
+    pub max_step: Option<f64>,
+    /// Relative Newton tolerance (`newton.rtol`).
+    pub tolerance: Option<f64>,
+    /// n of the n×n×6 triangle mesh of every body.
+    pub mesh_level: Option<usize>,
+}
+
+fn check(name: &str, v: f64, ok: bool, what: &str) -> Result<()> {
+    if v.is_finite() && ok {
+        Ok(())
+    } else {
+        Err(Error::Input(format!("{name} = {v}: {what}")))
+    }
+}
+
+impl DynamicScene {
+    /// Applies `o` to every body and the integrator, then validates the scene.
+    pub fn apply(&mut self, o: &Overrides) -> Result<()> {
+        if let Some(v) = o.young {
+            check("young", v, v > 0.0, "must be positive and finite")?;
+        }
+        if let Some(v) = o.poisson {
+            check("poisson", v, v > -1.0 && v < 0.5, "must lie in (-1, 0.5)")?;
+        }
+        for (k, v) in [
+            ("density", o.density),
+            ("radius", o.radius),
+            ("thickness", o.thickness),
+            ("max_step", o.max_step),
+            ("tolerance", o.tolerance),
+        ] {
+            if let Some(v) = v {
+                check(k, v, v > 0.0, "must be positive and finite")?;
+            }
+        }
+        if let Some(v) = o.gravity {
+            check("gravity", v, true, "must be finite")?;
+        }
+        if let Some(v) = o.rho_inf {
+            check("rho_inf", v, (0.0..=1.0).contains(&v), "must lie in [0, 1]")?;
+        }
+        if let Some(n) = o.mesh_level
+            && !(1..=64).contains(&n)
+        {
+            return Err(Error::Input(format!(
+                "mesh_level = {n}: must lie in 1..=64"
+            )));
+        }
+        for b in &mut self.bodies {
+            if let Some(v) = o.young {
+                b.material.young = v;
+            }
+            if let Some(v) = o.poisson {
+                b.material.poisson = v;
+            }
+            if let Some(v) = o.thickness {
+                b.material.thickness = v;
+            }
+            if let Some(v) = o.density {
+                b.material.density = Some(v);
+            }
+            if let Some(r) = o.radius {
+                match &mut b.map {
+                    MapSpec::Octant { radius } => {
+                        *radius = r;
+                        if let MeshSpec::Triangle { side, .. } = &mut b.mesh {
+                            *side = std::f64::consts::FRAC_PI_2 * r;
+                        }
+                    }
+                    MapSpec::Cylinder { radius } | MapSpec::SphereRect { radius, .. } => {
+                        *radius = r
+                    }
+                    MapSpec::Plane { .. } => {}
+                }
+            }
+            if let Some(n) = o.mesh_level {
+                match &mut b.mesh {
+                    MeshSpec::Triangle { n: m, .. } => *m = n,
+                    MeshSpec::Rectangle { nx, ny, .. } => {
+                        *nx = n;
+                        *ny = n;
+                    }
+                    _ => {
+                        return Err(Error::Input(format!(
+                            "mesh_level: body {} has no generated mesh to refine",
+                            b.name
+                        )));
+                    }
+                }
+            }
+        }
+        if let Some(v) = o.gravity {
+            self.gravity = v;
+        }
+        if let Some(v) = o.rho_inf {
+            self.integrator.rho_inf = v;
+        }
+        if let Some(v) = o.max_step {
+            self.integrator.step = v;
+        }
+        if let Some(v) = o.tolerance {
+            self.integrator.newton.rtol = v;
+        }
+        self.validate()
+    }
+
+    /// Checks values that serde cannot (ranges, names, required points).
+    pub fn validate(&self) -> Result<()> {
+        if self.analysis != "dynamic" {
+            return Err(Error::Input(format!(
+                "analysis = \"{}\": a dynamic scene needs \"dynamic\"",
+                self.analysis
+            )));
+        }
+        if self.bodies.is_empty() {
+            return Err(Error::Input("bodies: at least one body is required".into()));
+        }
+        let it = &self.integrator;
+        check(
+            "integrator.rho_inf",
+            it.rho_inf,
+            (0.0..=1.0).contains(&it.rho_inf),
+            "must lie in [0, 1]",
+        )?;
+        check(
+            "integrator.step",
+            it.step,
+            it.step > 0.0,
+            "must be positive and finite",
+        )?;
+        check(
+            "integrator.t_end",
+            it.t_end,
+            it.t_end >= 0.0,
+            "must be non-negative and finite",
+        )?;
+        check("gravity", self.gravity, true, "must be finite")?;
+        it.newton.validate()?;
+        if let Some(a) = &it.adaptive {
+            a.validate()?;
+        }
+        let mut names = std::collections::BTreeSet::new();
+        for b in &self.bodies {
+            if !names.insert(b.name.as_str()) {
+                return Err(Error::Input(format!(
+                    "bodies: duplicate body name \"{}\"",
+                    b.name
+                )));
+            }
+            match b.material.density {
+                Some(r) => check(
+                    &format!("bodies[{}].material.density", b.name),
+                    r,
+                    r > 0.0,
+                    "must be positive and finite",
+                )?,
+                None => {
+                    return Err(Error::Input(format!(
+                        "bodies[{}].material: density is required in a dynamic scene",
+                        b.name
+                    )));
+                }
+            }
+            let m = &b.material;
+            check(
+                &format!("bodies[{}].material.young", b.name),
+                m.young,
+                m.young > 0.0,
+                "must be positive",
+            )?;
+            check(
+                &format!("bodies[{}].material.poisson", b.name),
+                m.poisson,
+                m.poisson > -1.0 && m.poisson < 0.5,
+                "must lie in (-1, 0.5)",
+            )?;
+            check(
+                &format!("bodies[{}].material.thickness", b.name),
+                m.thickness,
+                m.thickness > 0.0,
+                "must be positive",
+            )?;
+            if let (MapSpec::Octant { radius }, MeshSpec::Triangle { side, .. }) = (&b.map, &b.mesh)
+            {
+                let want = std::f64::consts::FRAC_PI_2 * radius;
+                if (side - want).abs() > 1e-9 * want {
+                    return Err(Error::Input(format!(
+                        "bodies[{}]: triangle mesh side {side} must equal pi R / 2 = {want} for the octant map",
+                        b.name
+                    )));
+                }
+            }
+        }
+        let body_ok = |p: &PointSpec, ctx: &str| -> Result<()> {
+            if names.contains(p.body.as_str()) {
+                Ok(())
+            } else {
+                Err(Error::Input(format!("{ctx}: unknown body \"{}\"", p.body)))
+            }
+        };
+        for (k, p) in &self.points {
+            body_ok(p, &format!("points.{k}"))?;
+        }
+        for (i, j) in self.joints.iter().enumerate() {
+            match j {
+                JointSpec::Ground { point, position } => {
+                    body_ok(point, &format!("joints[{i}].ground.point"))?;
+                    if let Some(p) = position
+                        && p.iter().any(|x| !x.is_finite())
+                    {
+                        return Err(Error::Input(format!(
+                            "joints[{i}].ground.position {p:?} is not finite"
+                        )));
+                    }
+                }
+                JointSpec::Bodies { a, b } => {
+                    body_ok(a, &format!("joints[{i}].bodies.a"))?;
+                    body_ok(b, &format!("joints[{i}].bodies.b"))?;
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Runs the scene to `integrator.t_end`, writing CSV, VTK and plots into `opts.out`.
+pub fn run(scene: &DynamicScene, opts: &RunOptions) -> Result<serde_json::Value> {
+    crate::dynamics::simulation::run_scene(scene, opts)
 }

@@ -1,0 +1,147 @@
+//! Consistent mass matrix `M_ab = ∫ ρ h N_a N_b dA₀ · I₃` of one shell body, stored on the
+//! stiffness pattern of the body (so the iteration matrix is an axpy of value arrays).
+//!
+//! Row-sum lumping is deliberately not offered: RK vertex functions integrate to ≈ 0.
+//! The integrand N_a N_b dA is integrated with its own rule (default `cells-deg4`, exact for
+//! the piecewise quadratic products on flat cells), independent of the stiffness rule.
+
+use crate::basis::table::BasisTable;
+use crate::error::{Error, Result};
+use crate::linalg::{Assembler, sparse_matvec};
+use crate::shell::model::ShellModel;
+
+/// Mass of one body on its stiffness pattern.
+#[derive(Clone, Debug)]
+pub struct MassMatrix {
+    /// Values on `model.pattern()` (3 × 3 blocks m_ab I₃).
+    pub asm: Assembler,
+    /// Mass per unit reference area ρh (kg/m²).
+    pub areal_density: f64,
+}
+
+/// Reference area element |X,ξ × X,η| at point `q` of `tab` for reference control points `x0`.
+fn area_element(tab: &BasisTable, q: usize, x0: &[[f64; 3]]) -> f64 {
+    let (mut a1, mut a2) = ([0.0; 3], [0.0; 3]);
+    for e in tab.functions_at(q) {
+        let g = tab.grad[e];
+        let x = x0[tab.node[e] as usize];
+        for c in 0..3 {
+            a1[c] += g[0] * x[c];
+            a2[c] += g[1] * x[c];
+        }
+    }
+    let n = [
+        a1[1] * a2[2] - a1[2] * a2[1],
+        a1[2] * a2[0] - a1[0] * a2[2],
+        a1[0] * a2[1] - a1[1] * a2[0],
+    ];
+    (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt()
+}
+
+impl MassMatrix {
+    /// Assembles `ρh ∫ N_a N_b dA₀` with the points of `mass_table` (built on the same basis as
+    /// the model). Every entry must fall in the model's pattern.
+    pub fn new(model: &ShellModel, mass_table: &BasisTable, areal_density: f64) -> Result<Self> {
+        if !(areal_density.is_finite() && areal_density > 0.0) {
+            return Err(Error::Input(format!(
+                "mass: areal density rho*h = {areal_density} must be positive and finite"
+            )));
+        }
+        let pattern = model.pattern().clone();
+        let mut asm = Assembler::new(pattern.clone());
+        let vals = asm.values_mut();
+        let mut loc: Vec<f64> = Vec::new();
+        for t in 0..mass_table.num_elements() {
+            let nodes = &mass_table.elem_nodes[t];
+            let k = nodes.len();
+            loc.clear();
+            loc.resize(k * k, 0.0);
+            for q in mass_table.points_of(t) {
+                let w = mass_table.qp_w[q] * area_element(mass_table, q, &model.x0) * areal_density;
+                let fr = mass_table.functions_at(q);
+                for i in fr.clone() {
+                    let li = mass_table.local[i] as usize;
+                    let wi = w * mass_table.value[i];
+                    for j in fr.clone() {
+                        loc[li * k + mass_table.local[j] as usize] += wi * mass_table.value[j];
+                    }
+                }
+            }
+            for (li, &a) in nodes.iter().enumerate() {
+                for (lj, &b) in nodes.iter().enumerate() {
+                    let m = loc[li * k + lj];
+                    for c in 0..3 {
+                        let (r, s) = (3 * a as usize + c, 3 * b as usize + c);
+                        let p = pattern.position(r, s).ok_or_else(|| {
+                            Error::Linalg(format!(
+                                "mass: entry (node {a}, node {b}) of element {t} is not in the stiffness pattern"
+                            ))
+                        })?;
+                        vals[p] += m;
+                    }
+                }
+            }
+        }
+        Ok(MassMatrix { asm, areal_density })
+    }
+
+    /// `y = M x`.
+    pub fn apply(&self, x: &[f64], y: &mut [f64]) {
+        sparse_matvec(self.asm.matrix(), x, y);
+    }
+
+    /// `xᵀ M y`.
+    pub fn inner(&self, x: &[f64], y: &[f64]) -> f64 {
+        let mut my = vec![0.0; x.len()];
+        self.apply(y, &mut my);
+        x.iter().zip(&my).map(|(a, b)| a * b).sum()
+    }
+
+    /// Mass, centroid and inertia tensor about the origin (tensor convention,
+    /// `I = ∫ρh (|x|² 1 − x xᵀ) dA`) of the discrete body at control points `x`, from M alone.
+    pub fn properties(&self, x: &[[f64; 3]]) -> MassProperties {
+        let n = x.len();
+        let comp = |c: usize| -> Vec<f64> {
+            let mut v = vec![0.0; 3 * n];
+            for a in 0..n {
+                v[3 * a] = x[a][c];
+            }
+            v
+        };
+        let mut one = vec![0.0; 3 * n];
+        for a in 0..n {
+            one[3 * a] = 1.0;
+        }
+        let mass = self.inner(&one, &one);
+        let xs = [comp(0), comp(1), comp(2)];
+        let mut first = [0.0; 3];
+        let mut second = [[0.0; 3]; 3];
+        for i in 0..3 {
+            first[i] = self.inner(&one, &xs[i]);
+            for j in 0..3 {
+                second[i][j] = self.inner(&xs[i], &xs[j]);
+            }
+        }
+        let tr = second[0][0] + second[1][1] + second[2][2];
+        let mut inertia = [[0.0; 3]; 3];
+        for i in 0..3 {
+            for j in 0..3 {
+                inertia[i][j] = if i == j { tr } else { 0.0 } - second[i][j];
+            }
+        }
+        MassProperties {
+            mass,
+            centroid: [first[0] / mass, first[1] / mass, first[2] / mass],
+            inertia,
+        }
+    }
+}
+
+/// Mass properties (kg, m, kg m²).
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct MassProperties {
+    pub mass: f64,
+    pub centroid: [f64; 3],
+    /// About the origin of the coordinates used.
+    pub inertia: [[f64; 3]; 3],
+}

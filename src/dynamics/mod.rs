@@ -1,0 +1,17 @@
+//! Flexible multibody dynamics of Kirchhoff-Love shells (seed §4, §5.5).
+//!
+//! * [`mass`]: consistent mass ρh∫N_aN_b dA on the stiffness pattern, assembled once.
+//! * [`joints`]: spherical joints (body–ground, body–body) at parametric points → constant
+//!   constraint rows `G q = g`.
+//! * [`multibody`]: several shell bodies in one [`crate::integrator::DynamicSystem`] with gravity,
+//!   point loads, energies and joint reactions.
+//! * [`simulation`]: the stepping API the CLI and the FMU use.
+//!
+//! Units SI (m, kg, s, N). DOFs are the current control points of every body, concatenated
+//! (body k occupies `offset_k .. offset_k + 3 n_k`, DOF = offset + 3a + i).
+
+pub mod joints;
+pub mod mass;
+pub mod multibody;
+pub mod run;
+pub mod simulation;

@@ -1,0 +1,555 @@
+//! Generalized-α for the index-3 DAE in the Arnold–Brüls form (Multibody Syst. Dyn. 18, 2007):
+//! equilibrium and constraints hold exactly at t_{n+1}; only the algorithmic acceleration `a`
+//! is α-averaged and carried as state.
+//!
+//! ```text
+//! q_{n+1} = q_n + h v_n + h² (½ − β) a_n + h² β a_{n+1}
+//! v_{n+1} = v_n + h (1 − γ) a_n + h γ a_{n+1}
+//! (1 − α_m) a_{n+1} + α_m a_n = (1 − α_f) q''_{n+1} + α_f q''_n
+//! ```
+//!
+//! Newton on the scaled saddle-point system (s = β h², Bottasso–Bauchau–Cardona 2007), so the
+//! matrix is O(1) in h: `[s S_t, Φ_qᵀ; Φ_q, 0] [Δq; Δλ̃] = −[s r; Φ]`, `Δλ = Δλ̃ / s`,
+//! `S_t = β' M + γ' C_t + K_t`, `β' = (1 − α_m)/(β h² (1 − α_f))`, `γ' = γ/(β h)`.
+//! Convergence: weighted RMS of both Δq and Δλ ≤ 1 (OpenTurbine / Chrono style).
+
+use super::{DynamicSystem, MatrixCoefficients, State};
+use crate::error::{Error, Result};
+use serde::{Deserialize, Serialize};
+
+/// Chung–Hulbert parameters (the convention of Arnold–Brüls and OpenTurbine; MFEM and OpenSees
+/// use the complement α ↦ 1 − α).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct GenAlphaParams {
+    pub rho_inf: f64,
+    pub alpha_m: f64,
+    pub alpha_f: f64,
+    pub beta: f64,
+    pub gamma: f64,
+}
+
+impl GenAlphaParams {
+    /// `α_m = (2ρ∞ − 1)/(ρ∞ + 1)`, `α_f = ρ∞/(ρ∞ + 1)`, `γ = ½ + α_f − α_m`,
+    /// `β = (γ + ½)²/4`. ρ∞ is the spectral radius at infinite step size, in [0, 1].
+    pub fn from_rho_inf(rho_inf: f64) -> Result<GenAlphaParams> {
+        if !(rho_inf.is_finite() && (0.0..=1.0).contains(&rho_inf)) {
+            return Err(Error::Input(format!(
+                "generalized-α: rho_inf = {rho_inf} must lie in [0, 1]"
+            )));
+        }
+        let alpha_m = (2.0 * rho_inf - 1.0) / (rho_inf + 1.0);
+        let alpha_f = rho_inf / (rho_inf + 1.0);
+        let gamma = 0.5 + alpha_f - alpha_m;
+        let beta = 0.25 * (gamma + 0.5) * (gamma + 0.5);
+        Ok(GenAlphaParams {
+            rho_inf,
+            alpha_m,
+            alpha_f,
+            beta,
+            gamma,
+        })
+    }
+
+    /// Iteration-matrix coefficients of the scaled system for step `h`:
+    /// `s β' M + s γ' C_t + s K_t` with `s = β h²`.
+    pub fn coefficients(&self, h: f64) -> MatrixCoefficients {
+        let s = self.beta * h * h;
+        MatrixCoefficients {
+            c_m: (1.0 - self.alpha_m) / (1.0 - self.alpha_f),
+            c_c: s * self.gamma / (self.beta * h),
+            c_k: s,
+        }
+    }
+}
+
+/// When the iteration matrix is formed again.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case", deny_unknown_fields)]
+pub enum JacobianPolicy {
+    /// Full Newton.
+    EveryIteration,
+    /// Modified Newton: once per step.
+    #[default]
+    EveryStep,
+    /// Reused across steps; refreshed after `max_age` steps, on slow convergence (contraction
+    /// rate above `NewtonOptions::refresh_rate`) and on failure (the step is then retried).
+    Reuse { max_age: usize },
+}
+
+/// Newton tolerances and Jacobian policy.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NewtonOptions {
+    /// Absolute tolerance on Δq (units of q, m for the shells).
+    #[serde(default = "d_atol")]
+    pub atol: f64,
+    /// Relative tolerance on Δq and Δλ.
+    #[serde(default = "d_rtol")]
+    pub rtol: f64,
+    /// Absolute tolerance on Δλ (units of λ, N for the spherical joints).
+    #[serde(default = "d_atol_lambda")]
+    pub atol_lambda: f64,
+    #[serde(default = "d_max_iter")]
+    pub max_iterations: usize,
+    #[serde(default)]
+    pub jacobian: JacobianPolicy,
+    /// Contraction rate of successive corrections above which a stale Jacobian is refreshed.
+    #[serde(default = "d_refresh_rate")]
+    pub refresh_rate: f64,
+}
+
+fn d_atol() -> f64 {
+    1e-10
+}
+fn d_rtol() -> f64 {
+    1e-8
+}
+fn d_atol_lambda() -> f64 {
+    1e-6
+}
+fn d_max_iter() -> usize {
+    12
+}
+fn d_refresh_rate() -> f64 {
+    0.3
+}
+
+impl Default for NewtonOptions {
+    fn default() -> Self {
+        NewtonOptions {
+            atol: d_atol(),
+            rtol: d_rtol(),
+            atol_lambda: d_atol_lambda(),
+            max_iterations: d_max_iter(),
+            jacobian: JacobianPolicy::default(),
+            refresh_rate: d_refresh_rate(),
+        }
+    }
+}
+
+impl NewtonOptions {
+    pub fn validate(&self) -> Result<()> {
+        for (k, v) in [
+            ("atol", self.atol),
+            ("rtol", self.rtol),
+            ("atol_lambda", self.atol_lambda),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(Error::Input(format!(
+                    "newton: {k} = {v} must be finite and non-negative"
+                )));
+            }
+        }
+        if self.atol == 0.0 && self.rtol == 0.0 {
+            return Err(Error::Input("newton: atol and rtol are both zero".into()));
+        }
+        if self.max_iterations == 0 {
+            return Err(Error::Input(
+                "newton: max_iterations must be at least 1".into(),
+            ));
+        }
+        if let JacobianPolicy::Reuse { max_age: 0 } = self.jacobian {
+            return Err(Error::Input(
+                "newton: jacobian reuse max_age must be at least 1".into(),
+            ));
+        }
+        if !(self.refresh_rate > 0.0 && self.refresh_rate < 1.0) {
+            return Err(Error::Input(format!(
+                "newton: refresh_rate = {} must lie in (0, 1)",
+                self.refresh_rate
+            )));
+        }
+        Ok(())
+    }
+}
+
+/// Where the current factorisation was formed: enough to rebuild it bit for bit after a
+/// restore (the factorisation itself is never serialised).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Linearization {
+    pub t: f64,
+    pub q: Vec<f64>,
+    pub v: Vec<f64>,
+    pub lambda: Vec<f64>,
+    pub coef: MatrixCoefficients,
+    /// Completed steps since it was formed.
+    pub age: usize,
+}
+
+/// Counters of one step (or summed over several).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct StepStats {
+    pub steps: usize,
+    pub iterations: usize,
+    pub factorizations: usize,
+    pub rejected: usize,
+}
+
+impl StepStats {
+    pub fn add(&mut self, o: &StepStats) {
+        self.steps += o.steps;
+        self.iterations += o.iterations;
+        self.factorizations += o.factorizations;
+        self.rejected += o.rejected;
+    }
+}
+
+/// Step-size control from the local error estimate `e = h² (β − 1/6) (q''_{n+1} − q''_n)`
+/// (the leading Newmark-family truncation term), WRMS with weights `atol + rtol |q|`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Adaptive {
+    pub atol: f64,
+    pub rtol: f64,
+    pub h_min: f64,
+}
+
+impl Adaptive {
+    pub fn validate(&self) -> Result<()> {
+        for (k, v) in [
+            ("atol", self.atol),
+            ("rtol", self.rtol),
+            ("h_min", self.h_min),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(Error::Input(format!(
+                    "adaptive: {k} = {v} must be positive and finite"
+                )));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The stepper: parameters, Newton options and the record of the current factorisation.
+#[derive(Clone, Debug)]
+pub struct GenAlpha {
+    pub params: GenAlphaParams,
+    pub newton: NewtonOptions,
+    pub lin: Option<Linearization>,
+}
+
+enum Outcome {
+    Converged(State, StepStats),
+    Failed(String),
+}
+
+impl GenAlpha {
+    pub fn new(params: GenAlphaParams, newton: NewtonOptions) -> Result<GenAlpha> {
+        newton.validate()?;
+        Ok(GenAlpha {
+            params,
+            newton,
+            lin: None,
+        })
+    }
+
+    /// Consistent start: `[M Φ_qᵀ; Φ_q 0] [q''₀; λ₀] = [f_ext − f_int(q₀); ζ]`, `a₀ = q''₀`.
+    /// Leaves no reusable iteration matrix.
+    pub fn initialize<S: DynamicSystem>(
+        &mut self,
+        sys: &mut S,
+        t0: f64,
+        q0: Vec<f64>,
+        v0: Vec<f64>,
+    ) -> Result<State> {
+        let (n, m) = (sys.num_dofs(), sys.num_constraints());
+        let zero_n = vec![0.0; n];
+        let zero_m = vec![0.0; m];
+        let mut r = vec![0.0; n];
+        sys.residual(t0, &q0, &v0, &zero_n, &zero_m, &mut r)?;
+        let mut zeta = vec![0.0; m];
+        sys.constraint_acceleration_rhs(t0, &q0, &v0, &mut zeta)?;
+        self.lin = None;
+        sys.factorize(
+            t0,
+            &q0,
+            &v0,
+            &zero_m,
+            MatrixCoefficients {
+                c_m: 1.0,
+                c_c: 0.0,
+                c_k: 0.0,
+            },
+        )?;
+        r.iter_mut().for_each(|x| *x = -*x);
+        sys.solve(&mut r, &mut zeta)?;
+        let s = State {
+            t: t0,
+            q: q0,
+            v: v0,
+            a: r.clone(),
+            qdd: r,
+            lambda: zeta,
+        };
+        s.check(n, m)?;
+        Ok(s)
+    }
+
+    /// Rebuilds the factorisation recorded in `lin` (after a state restore).
+    pub fn restore_jacobian<S: DynamicSystem>(
+        &mut self,
+        sys: &mut S,
+        lin: Option<Linearization>,
+    ) -> Result<()> {
+        if let Some(l) = &lin {
+            sys.factorize(l.t, &l.q, &l.v, &l.lambda, l.coef)?;
+        }
+        self.lin = lin;
+        Ok(())
+    }
+
+    /// One step of size `h` from `s`. On error the Jacobian record and factorisation are as
+    /// before the call (so the caller's state is untouched and a retry is reproducible).
+    pub fn step<S: DynamicSystem>(
+        &mut self,
+        sys: &mut S,
+        s: &State,
+        h: f64,
+    ) -> Result<(State, StepStats)> {
+        if !(h.is_finite() && h > 0.0) {
+            return Err(Error::Input(format!(
+                "generalized-α: step h = {h} must be positive and finite"
+            )));
+        }
+        let saved = self.lin.clone();
+        match self.try_step(sys, s, h) {
+            Ok(Outcome::Converged(st, stats)) => Ok((st, stats)),
+            Ok(Outcome::Failed(msg)) => {
+                self.rollback(sys, saved)?;
+                Err(Error::Linalg(format!(
+                    "generalized-α step rejected at t = {} with h = {h}: {msg}",
+                    s.t
+                )))
+            }
+            Err(e) => {
+                self.rollback(sys, saved)?;
+                Err(Error::Linalg(format!(
+                    "generalized-α step rejected at t = {} with h = {h}: {e}",
+                    s.t
+                )))
+            }
+        }
+    }
+
+    fn rollback<S: DynamicSystem>(
+        &mut self,
+        sys: &mut S,
+        saved: Option<Linearization>,
+    ) -> Result<()> {
+        if self.lin != saved {
+            let r = self.restore_jacobian(sys, saved);
+            if r.is_err() {
+                self.lin = None;
+            }
+            r?;
+        }
+        Ok(())
+    }
+
+    fn try_step<S: DynamicSystem>(&mut self, sys: &mut S, s0: &State, h: f64) -> Result<Outcome> {
+        let (n, m) = (sys.num_dofs(), sys.num_constraints());
+        let GenAlphaParams {
+            alpha_m: am,
+            alpha_f: af,
+            beta,
+            gamma,
+            ..
+        } = self.params;
+        let sc = beta * h * h;
+        let beta_p = (1.0 - am) / (sc * (1.0 - af));
+        let gamma_p = gamma / (beta * h);
+        let coef = self.params.coefficients(h);
+        let t1 = s0.t + h;
+        let mut stats = StepStats {
+            steps: 1,
+            ..Default::default()
+        };
+        let mut r = vec![0.0; n];
+        let mut c = vec![0.0; m];
+        let policy = self.newton.jacobian;
+        let opts = self.newton;
+        let mut last_msg = String::new();
+        for attempt in 0..2 {
+            // Predictor (OpenTurbine): q'' = 0, a from the recurrence, λ from the last step.
+            let mut st = State {
+                t: t1,
+                q: s0.q.clone(),
+                v: s0.v.clone(),
+                qdd: vec![0.0; n],
+                a: vec![0.0; n],
+                lambda: s0.lambda.clone(),
+            };
+            for i in 0..n {
+                let a1 = (af * s0.qdd[i] - am * s0.a[i]) / (1.0 - am);
+                st.a[i] = a1;
+                st.v[i] = s0.v[i] + h * (1.0 - gamma) * s0.a[i] + h * gamma * a1;
+                st.q[i] =
+                    s0.q[i] + h * s0.v[i] + h * h * (0.5 - beta) * s0.a[i] + h * h * beta * a1;
+            }
+            let mut fresh = false;
+            let mut stale_used = false;
+            let mut force_refresh = attempt > 0;
+            let mut err_prev = f64::INFINITY;
+            let mut converged = false;
+            for it in 0..opts.max_iterations {
+                sys.residual(t1, &st.q, &st.v, &st.qdd, &st.lambda, &mut r)?;
+                sys.constraint(t1, &st.q, &mut c)?;
+                if let Some(i) = r.iter().chain(&c).position(|x| !x.is_finite()) {
+                    last_msg = format!("non-finite residual entry {i} at Newton iteration {it}");
+                    break;
+                }
+                let need = match policy {
+                    JacobianPolicy::EveryIteration => true,
+                    JacobianPolicy::EveryStep => !fresh,
+                    JacobianPolicy::Reuse { max_age } => {
+                        self.lin.is_none()
+                            || (!fresh
+                                && (force_refresh
+                                    || self.lin.as_ref().is_some_and(|l| l.age >= max_age)))
+                    }
+                };
+                if need {
+                    // Record first: a failing factorisation leaves no usable matrix.
+                    self.lin = None;
+                    sys.factorize(t1, &st.q, &st.v, &st.lambda, coef)?;
+                    self.lin = Some(Linearization {
+                        t: t1,
+                        q: st.q.clone(),
+                        v: st.v.clone(),
+                        lambda: st.lambda.clone(),
+                        coef,
+                        age: 0,
+                    });
+                    stats.factorizations += 1;
+                    fresh = true;
+                    force_refresh = false;
+                } else if !fresh {
+                    stale_used = true;
+                }
+                r.iter_mut().for_each(|x| *x *= -sc);
+                c.iter_mut().for_each(|x| *x = -*x);
+                sys.solve(&mut r, &mut c)?;
+                stats.iterations += 1;
+                let mut sum = 0.0;
+                for i in 0..n {
+                    let dq = r[i];
+                    st.q[i] += dq;
+                    st.v[i] += gamma_p * dq;
+                    st.qdd[i] += beta_p * dq;
+                    let w = opts.atol + opts.rtol * st.q[i].abs();
+                    sum += (dq / w) * (dq / w);
+                }
+                for j in 0..m {
+                    let dl = c[j] / sc;
+                    st.lambda[j] += dl;
+                    let w = opts.atol_lambda + opts.rtol * st.lambda[j].abs();
+                    sum += (dl / w) * (dl / w);
+                }
+                let err = (sum / (n + m).max(1) as f64).sqrt();
+                if !err.is_finite() {
+                    last_msg = format!("non-finite Newton correction at iteration {it}");
+                    break;
+                }
+                let rate = err / err_prev;
+                if err <= 1.0 && (it > 0 || err <= 1e-3) {
+                    converged = true;
+                    break;
+                }
+                if it > 0 && rate >= 1.0 {
+                    last_msg = format!(
+                        "Newton corrections grow (WRMS {err_prev:.3e} -> {err:.3e} at iteration {it})"
+                    );
+                    break;
+                }
+                if it > 0
+                    && rate > opts.refresh_rate
+                    && !matches!(policy, JacobianPolicy::EveryIteration)
+                {
+                    force_refresh = true;
+                    fresh = false;
+                }
+                err_prev = err;
+                last_msg = format!(
+                    "no convergence in {} Newton iterations (last WRMS correction {err:.3e})",
+                    opts.max_iterations
+                );
+            }
+            if converged {
+                // a_{n+1} += (1 − α_f)/(1 − α_m) q''_{n+1}
+                let k = (1.0 - af) / (1.0 - am);
+                for i in 0..n {
+                    st.a[i] += k * st.qdd[i];
+                }
+                if let Some(l) = &mut self.lin {
+                    l.age += 1;
+                }
+                return Ok(Outcome::Converged(st, stats));
+            }
+            // Retry once with a fresh Jacobian at every iteration start if a stale one was used.
+            if !(stale_used || matches!(policy, JacobianPolicy::Reuse { .. })) || attempt == 1 {
+                break;
+            }
+            stats.rejected += 1;
+        }
+        Ok(Outcome::Failed(last_msg))
+    }
+
+    /// Local error estimate of the step `s0 → s1` (WRMS ≤ 1 is acceptable).
+    pub fn error_estimate(&self, ad: &Adaptive, s0: &State, s1: &State, h: f64) -> f64 {
+        let k = h * h * (self.params.beta - 1.0 / 6.0).abs();
+        let n = s0.q.len().max(1);
+        let mut sum = 0.0;
+        for i in 0..s0.q.len() {
+            let e = k * (s1.qdd[i] - s0.qdd[i]);
+            let w = ad.atol + ad.rtol * s1.q[i].abs().max(s0.q[i].abs());
+            sum += (e / w) * (e / w);
+        }
+        (sum / n as f64).sqrt()
+    }
+
+    /// One accepted adaptive step of at most `h_try` (and at most `h_limit`): rejected attempts
+    /// shrink h by the error estimate (or halve it on Newton failure). Returns the new state,
+    /// the step taken, the proposed next step and the counters.
+    pub fn step_adaptive<S: DynamicSystem>(
+        &mut self,
+        sys: &mut S,
+        s: &State,
+        h_try: f64,
+        h_limit: f64,
+        ad: &Adaptive,
+    ) -> Result<(State, f64, f64, StepStats)> {
+        let mut h = h_try.min(h_limit);
+        let mut total = StepStats::default();
+        loop {
+            if h < ad.h_min {
+                return Err(Error::Linalg(format!(
+                    "adaptive generalized-α: step fell below h_min = {} at t = {}",
+                    ad.h_min, s.t
+                )));
+            }
+            match self.step(sys, s, h) {
+                Ok((s1, st)) => {
+                    total.iterations += st.iterations;
+                    total.factorizations += st.factorizations;
+                    let err = self.error_estimate(ad, s, &s1, h);
+                    let fac = if err > 0.0 {
+                        (0.9 * err.powf(-1.0 / 3.0)).clamp(0.2, 2.0)
+                    } else {
+                        2.0
+                    };
+                    if err <= 1.0 {
+                        total.steps += 1;
+                        return Ok((s1, h, h * fac, total));
+                    }
+                    total.rejected += 1;
+                    h *= fac.min(0.9);
+                }
+                Err(_) => {
+                    total.rejected += 1;
+                    h *= 0.5;
+                }
+            }
+        }
+    }
+}
