@@ -256,6 +256,11 @@ impl DynamicScene {
                         *radius = r
                     }
                     MapSpec::Plane { .. } => {}
+                    MapSpec::ControlPointsFile { path } => {
+                        return Err(Error::Input(format!(
+                            "radius: a body takes its geometry from '{path}' and has no radius"
+                        )));
+                    }
                 }
             }
             if let Some(n) = o.mesh_level {
