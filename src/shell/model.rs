@@ -225,6 +225,7 @@ impl ShellModel {
                 let mut buf = Vec::new();
                 let mut fl = Vec::new();
                 let mut kl = Vec::new();
+                let mut locs: Vec<usize> = Vec::new();
                 let mut w = 0.0;
                 for q in tab.points_of(t) {
                     self.gather(q, x, &mut buf);
@@ -245,7 +246,8 @@ impl ShellModel {
                             &mut fl,
                             &mut kl,
                         );
-                    let locs: Vec<usize> = fr.clone().map(|e| tab.local[e] as usize).collect();
+                    locs.clear();
+                    locs.extend(fr.clone().map(|e| tab.local[e] as usize));
                     if p != 0.0 {
                         // K_ab −= p w N_a (−N_b,1 [a₂]× + N_b,2 [a₁]×), then symmetrised.
                         let (mut a1, mut a2) = ([0.0; 3], [0.0; 3]);
