@@ -1,2 +1,3 @@
 //! The paper's benchmark cases (`rkdms paper CASE`), each with its reference values beside ours.
 pub mod clamped_plate;
+pub mod common;

@@ -209,3 +209,5 @@ pub fn nodal_rows(
         })
         .collect()
 }
+
+pub mod shell;

@@ -12,6 +12,7 @@
 
 pub mod element;
 pub mod geometry;
+pub mod loads;
 pub mod kinematics;
 pub mod material;
 pub mod model;
