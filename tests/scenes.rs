@@ -265,3 +265,65 @@ fn control_points_from_a_file_reproduce_the_mapped_geometry() {
     assert!(e.contains("1 control points for a mesh with"), "{e}");
     std::fs::remove_dir_all(&o.out).ok();
 }
+
+/// A strip [0, 1] × [0, 0.25] clamped at x = 0 with one load on the edge x = 1 (E = 12, ν = 0,
+/// h = 0.1, so D = 1e-3 and the strip bends and stretches as a beam).
+fn strip(load: &str) -> String {
+    format!(
+        r#"{{
+  "analysis": "static",
+  "mesh": {{"rectangle": {{"nx": 4, "ny": 1, "size": [1.0, 0.25]}}}},
+  "map": {{"plane": {{}}}},
+  "material": {{"young": 12.0, "poisson": 0.0, "thickness": 0.1}},
+  "constraints": [{{"clamp": {{"edges": ["left"]}}}}],
+  "loads": [{load}],
+  "steps": {{"load_stepping": {{"lambda_end": 1.0, "initial_increment": 1.0}}}},
+  "probes": [{{"name": "tip", "point": [1.0, 0.125]}}],
+  "output": {{"vtk": false, "csv": false}}
+}}"#
+    )
+}
+
+#[test]
+fn edge_traction_and_edge_moment_give_the_beam_solutions() {
+    let o = opts("strip");
+    let tip = |s: &serde_json::Value| -> Vec<f64> {
+        let u = &s["levels"].as_array().unwrap().last().unwrap()["probes"][0]["u"];
+        (0..3).map(|i| u[i].as_f64().unwrap()).collect()
+    };
+    // Tension t per unit length: St. Venant-Kirchhoff bar, (1 + e)(e + e²/2) E h = t, u = e L.
+    let t = 1e-3;
+    let s = run_text(
+        &strip(&format!(
+            r#"{{"edge_traction": {{"edges": ["right"], "force": [{t}, 0.0, 0.0]}}}}"#
+        )),
+        &o,
+    )
+    .unwrap();
+    let mut e: f64 = t / 1.2;
+    for _ in 0..50 {
+        let g = (1.0 + e) * (e + 0.5 * e * e) * 1.2 - t;
+        let dg = ((e + 0.5 * e * e) + (1.0 + e) * (1.0 + e)) * 1.2;
+        e -= g / dg;
+    }
+    let u = tip(&s);
+    assert!(
+        (u[0] - e).abs() < 1e-9 * e.abs().max(1e-12) + 1e-12,
+        "u = {} vs {e}",
+        u[0]
+    );
+    assert!(u[1].abs() < 1e-12 && u[2].abs() < 1e-12);
+    // End moment m per unit length, small rotation: w = m L² / (2 D) (quadratic, in the space).
+    let m = 1e-6;
+    let s = run_text(
+        &strip(&format!(
+            r#"{{"edge_moment": {{"edges": ["right"], "moment": {m}}}}}"#
+        )),
+        &o,
+    )
+    .unwrap();
+    let w = tip(&s)[2];
+    let exact = m / (2.0 * 1e-3);
+    assert!((w.abs() - exact).abs() < 1e-4 * exact, "w = {w} vs {exact}");
+    std::fs::remove_dir_all(&o.out).ok();
+}

@@ -12,7 +12,7 @@
 use super::RunOptions;
 use super::common::{BasisSpec, Body, ControlPoints, MapSpec, MaterialSpec, MeshSpec, build_body};
 use crate::basis::{Basis, BasisPoint};
-use crate::constraints::{EdgePoints, EdgeQuantity, edge_rows};
+use crate::constraints::EdgePoints;
 use crate::error::{Error, Result};
 use crate::geom::Vec2;
 use crate::linalg::ConstraintRow;
@@ -80,11 +80,18 @@ pub enum ConstraintSpec {
     },
     /// Simply supported (hinged): all displacement components zero, rotation free.
     SimplySupported { edges: Vec<String> },
-    /// Symmetry plane normal to the axis `normal`: `u·m = 0` and no rotation about the edge,
-    /// `N·∂u/∂ν = 0` (N the reference unit normal, ν the cross-edge direction), which the exact
-    /// symmetric solution satisfies (there ∂x/∂ν ∥ m ⊥ N).
-    Symmetry { edges: Vec<String>, normal: Axis },
-    /// Clamped: position fixed and no rotation about the edge (`u = 0`, `N·∂u/∂ν = 0`).
+    /// Symmetry plane normal to the axis `normal`: `u·m = 0` and `∂x/∂d ∥ m` (the two in-plane
+    /// components of ∂u/∂d zero), d the parametric direction the mirror reverses
+    /// (`mirror_direction`, default the edge normal, right for rectangular maps; the octant's
+    /// edges need `[0, 1]`). See `constraints::shell::edge_symmetry_rows`.
+    Symmetry {
+        edges: Vec<String>,
+        normal: Axis,
+        #[serde(default)]
+        mirror_direction: Option<[f64; 2]>,
+    },
+    /// Clamped: position fixed and no rotation about the edge (`u = 0`, `N·∂u/∂ν = 0`,
+    /// N the reference unit normal, ν the cross-edge direction).
     Clamp { edges: Vec<String> },
     /// `u_c = 0` at a parametric point.
     FixPoint {
@@ -111,6 +118,11 @@ pub enum LoadSpec {
     SelfWeight { gravity: [f64; 3] },
     /// A point force at a parametric point.
     Point { point: [f64; 2], force: [f64; 3] },
+    /// A uniform force per unit reference length on tagged edges.
+    EdgeTraction { edges: Vec<String>, force: [f64; 3] },
+    /// A uniform moment per unit reference length about the edge tangent (linearised: see
+    /// `shell::loads::add_edge_moment` for the sign).
+    EdgeMoment { edges: Vec<String>, moment: f64 },
 }
 
 /// The path-following driver (fields of `solver::LoadStepping` / `solver::ArcLength`).
@@ -223,106 +235,44 @@ pub fn point_basis(basis: &dyn Basis, p: [f64; 2], what: &str) -> Result<BasisPo
 }
 
 fn constraint_rows(body: &Body, specs: &[ConstraintSpec]) -> Result<Vec<ConstraintRow>> {
+    use crate::constraints::shell as bc;
     let basis = body.basis();
+    let x0 = &body.model.x0;
     let pts = EdgePoints::for_basis(basis);
-    let zero = |_: &Vec2| 0.0;
     let mut rows = Vec::new();
-    let mut push = |tags: &[u32], q: EdgeQuantity, c: usize| -> Result<()> {
-        rows.extend(edge_rows(basis, tags, q, c, 3, &zero, &pts)?);
-        Ok(())
-    };
-    let mut point_rows = Vec::new();
-    let mut rotation = Vec::new();
     for s in specs {
         match s {
             ConstraintSpec::Fix { edges, components } => {
                 let t = tag_ids(body, edges, "fix")?;
-                for c in components {
-                    push(&t, EdgeQuantity::Value, c.index())?;
-                }
+                let c: Vec<usize> = components.iter().map(|c| c.index()).collect();
+                rows.extend(bc::edge_fixed_rows(basis, x0, &t, &c, &pts)?);
             }
             ConstraintSpec::SimplySupported { edges } => {
                 let t = tag_ids(body, edges, "simply_supported")?;
-                for c in 0..3 {
-                    push(&t, EdgeQuantity::Value, c)?;
-                }
+                rows.extend(bc::edge_simply_supported_rows(basis, x0, &t, &pts)?);
             }
-            ConstraintSpec::Symmetry { edges, normal } => {
+            ConstraintSpec::Symmetry {
+                edges,
+                normal,
+                mirror_direction,
+            } => {
                 let t = tag_ids(body, edges, "symmetry")?;
-                push(&t, EdgeQuantity::Value, normal.index())?;
-                rotation.extend(t);
+                let mut m = [0.0; 3];
+                m[normal.index()] = 1.0;
+                let d = mirror_direction.map(|d| Vec2::new(d[0], d[1]));
+                rows.extend(bc::edge_symmetry_rows(basis, x0, &t, m, d, &pts)?);
             }
             ConstraintSpec::Clamp { edges } => {
                 let t = tag_ids(body, edges, "clamp")?;
-                for c in 0..3 {
-                    push(&t, EdgeQuantity::Value, c)?;
-                }
-                rotation.extend(t);
+                rows.extend(bc::edge_clamped_rows(basis, x0, &t, &pts)?);
             }
             ConstraintSpec::FixPoint { point, components } => {
-                let bp = point_basis(basis, *point, "fix_point")?;
-                for c in components {
-                    let entries = (0..bp.len())
-                        .filter(|&i| bp.value[i] != 0.0)
-                        .map(|i| (3 * bp.nodes[i] as usize + c.index(), bp.value[i]))
-                        .collect();
-                    point_rows.push((entries, 0.0));
-                }
+                let c: Vec<usize> = components.iter().map(|c| c.index()).collect();
+                let p = Vec2::new(point[0], point[1]);
+                rows.extend(bc::point_fixed_rows(basis, &p, &c).map_err(|e| {
+                    Error::Input(format!("fix_point ({}, {}): {e}", point[0], point[1]))
+                })?);
             }
-        }
-    }
-    rotation.sort_unstable();
-    rotation.dedup();
-    rows.extend(rotation_rows(body, &rotation, &pts)?);
-    rows.extend(point_rows);
-    Ok(rows)
-}
-
-/// `N·∂u/∂ν = 0` at the edge sample points of the tagged edges: no rotation about the edge.
-/// N is the unit normal of the discrete reference surface at the point.
-fn rotation_rows(body: &Body, tags: &[u32], pts: &EdgePoints) -> Result<Vec<ConstraintRow>> {
-    let basis = body.basis();
-    let mesh = basis.mesh();
-    let x0 = &body.model.x0;
-    let mut rows = Vec::new();
-    let mut bp = BasisPoint::default();
-    for e in mesh.boundary_edges() {
-        if !tags.contains(&mesh.edge_tag[e]) {
-            continue;
-        }
-        let (t, nu, xs) = crate::constraints::edge_sample_points(basis, e, pts)?;
-        for p in xs {
-            basis.eval(t, &p, &mut bp)?;
-            let (mut a1, mut a2) = ([0.0; 3], [0.0; 3]);
-            for (i, &a) in bp.nodes.iter().enumerate() {
-                for c in 0..3 {
-                    a1[c] += bp.grad[i][0] * x0[a as usize][c];
-                    a2[c] += bp.grad[i][1] * x0[a as usize][c];
-                }
-            }
-            let n = [
-                a1[1] * a2[2] - a1[2] * a2[1],
-                a1[2] * a2[0] - a1[0] * a2[2],
-                a1[0] * a2[1] - a1[1] * a2[0],
-            ];
-            let len = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
-            if !(len.is_finite() && len > 0.0) {
-                return Err(Error::Mesh(format!(
-                    "degenerate reference surface at edge point ({}, {})",
-                    p.x, p.y
-                )));
-            }
-            let mut entries = Vec::new();
-            for (i, &a) in bp.nodes.iter().enumerate() {
-                let s = bp.grad[i][0] * nu.x + bp.grad[i][1] * nu.y;
-                for c in 0..3 {
-                    let w = s * n[c] / len;
-                    if w.abs() > 1e-14 * s.abs().max(1e-300) {
-                        entries.push((3 * a as usize + c, w));
-                    }
-                }
-            }
-            rows.push((entries, 0.0));
         }
     }
     Ok(rows)
@@ -334,20 +284,23 @@ fn load_vector(
     material: &MaterialSpec,
     loads: &[LoadSpec],
 ) -> Result<(Vec<f64>, f64)> {
+    use crate::shell::loads;
     let model = &body.model;
+    let basis = body.basis();
     let table = &model.table;
     let mut f = vec![0.0; model.num_dofs()];
     let mut follower = 0.0;
     let add = |f: &mut Vec<f64>, g: Vec<f64>| f.iter_mut().zip(g).for_each(|(a, b)| *a += b);
+    // Gauss points per polynomial piece of an edge for tractions and moments.
+    const EDGE_POINTS: usize = 4;
     for l in loads {
         match l {
-            LoadSpec::Surface { force } => add(&mut f, model.dead_load(*force)),
+            LoadSpec::Surface { force } => add(&mut f, loads::surface_load(model, *force)?),
             LoadSpec::SelfWeight { gravity } => {
                 let rho = material.density.ok_or_else(|| {
                     Error::Input("loads: self_weight needs material.density".into())
                 })?;
-                let w = rho * model.material.thickness();
-                add(&mut f, model.dead_load(gravity.map(|g| w * g)));
+                add(&mut f, loads::self_weight(model, rho, *gravity)?);
             }
             LoadSpec::Pressure {
                 value,
@@ -370,12 +323,20 @@ fn load_vector(
                 }
             }
             LoadSpec::Point { point, force } => {
-                let bp = point_basis(body.basis(), *point, "point load")?;
-                for i in 0..bp.len() {
-                    for c in 0..3 {
-                        f[3 * bp.nodes[i] as usize + c] += bp.value[i] * force[c];
-                    }
-                }
+                let p = Vec2::new(point[0], point[1]);
+                loads::add_point_force(basis, &p, *force, &mut f).map_err(|e| {
+                    Error::Input(format!("point load at ({}, {}): {e}", point[0], point[1]))
+                })?;
+            }
+            LoadSpec::EdgeTraction { edges, force } => {
+                let t = tag_ids(body, edges, "edge_traction")?;
+                let force = *force;
+                loads::add_edge_traction(basis, &model.x0, &t, &|_, _| force, EDGE_POINTS, &mut f)?;
+            }
+            LoadSpec::EdgeMoment { edges, moment } => {
+                let t = tag_ids(body, edges, "edge_moment")?;
+                let m = *moment;
+                loads::add_edge_moment(basis, &model.x0, &t, &|_, _| m, EDGE_POINTS, &mut f)?;
             }
         }
         if !f.iter().all(|v| v.is_finite()) || !follower.is_finite() {

@@ -12,8 +12,8 @@
 
 pub mod element;
 pub mod geometry;
-pub mod loads;
 pub mod kinematics;
+pub mod loads;
 pub mod material;
 pub mod model;
 pub mod statics;
