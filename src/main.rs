@@ -37,7 +37,8 @@ enum Command {
     },
     /// The paper's benchmark cases with the reference values beside ours.
     Paper {
-        /// Case: clamped-plate (the others follow with issue 3).
+        /// Case: plate-hole, clamped-plate, pull-out-cylinder, hemisphere-hole, hemisphere-rect,
+        /// hemisphere-tri.
         case: String,
         /// Print one JSON object on stdout.
         #[arg(long)]
@@ -60,6 +61,15 @@ enum Command {
         /// Final load (default: the paper's, q̄ = 375 for the clamped plate).
         #[arg(long)]
         final_load: Option<f64>,
+        /// Bases (comma-separated: rkdms,bezier,dms; default all for plate-hole, dms otherwise).
+        #[arg(long)]
+        bases: Option<String>,
+        /// Write <case>.json, <case>.md and error charts into this directory (e.g. docs/paper).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Pull-out cylinder: maximum arc length per step (displacement units per √DOF).
+        #[arg(long, default_value_t = 0.1)]
+        arc: f64,
     },
     /// Benchmarks that print times and ratios.
     Bench {
@@ -70,6 +80,16 @@ enum Command {
 
 #[derive(Subcommand)]
 enum Bench {
+    /// Shell cases: time per Newton iteration (assembly / factorization / solve), peak memory,
+    /// scaling with DOFs over the mesh sequence.
+    Shell {
+        /// Add one finer mesh per case.
+        #[arg(long)]
+        large: bool,
+        /// Print one JSON array on stdout.
+        #[arg(long)]
+        json: bool,
+    },
     /// Cost of basis evaluation per quadrature point and per element.
     Basis {
         /// Mesh size n of the n × n × 2 unit square.
@@ -124,6 +144,9 @@ fn main() -> ExitCode {
         Command::Bench {
             what: Bench::Basis { n, reps, json },
         } => bench_basis(n, reps, json),
+        Command::Bench {
+            what: Bench::Shell { large, json },
+        } => bench_shell(large, json),
         Command::Paper {
             case,
             json,
@@ -133,9 +156,18 @@ fn main() -> ExitCode {
             meshes,
             follower,
             final_load,
-        } => paper(
-            &case, json, step, quadrature, offset, meshes, follower, final_load,
-        ),
+            bases,
+            out,
+            arc,
+        } => {
+            if case == "clamped-plate" {
+                paper(
+                    &case, json, step, quadrature, offset, meshes, follower, final_load,
+                )
+            } else {
+                paper_shell_case(&case, json, step, quadrature, offset, meshes, bases, out, arc)
+            }
+        }
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -307,4 +339,50 @@ fn paper(
             "unknown paper case '{other}': implemented: clamped-plate (plate-hole, pull-out-cylinder, hemisphere-hole, hemisphere-rect, hemisphere-tri follow)"
         ))),
     }
+}
+
+fn bench_shell(large: bool, json: bool) -> rkdms::Result<()> {
+    let rows = rkdms::study::bench_shell::run(large, &mut |line| {
+        if json {
+            eprintln!("{line}")
+        } else {
+            println!("{line}")
+        }
+    })?;
+    if json {
+        println!("{}", serde_json::to_string(&rows).expect("rows serialize"));
+    }
+    Ok(())
+}
+
+#[allow(clippy::too_many_arguments)] // one argument per CLI option
+fn paper_shell_case(
+    case: &str,
+    json: bool,
+    step: f64,
+    quadrature: Option<String>,
+    offset: Option<f64>,
+    meshes: Option<String>,
+    bases: Option<String>,
+    out: Option<PathBuf>,
+    arc: f64,
+) -> rkdms::Result<()> {
+    let split = |s: String| -> Vec<String> { s.split(',').map(|x| x.trim().to_string()).collect() };
+    if !(step.is_finite() && step > 0.0) || !(arc.is_finite() && arc > 0.0) {
+        return Err(rkdms::Error::Input(format!(
+            "--step ({step}) and --arc ({arc}) must be positive"
+        )));
+    }
+    let opts = rkdms::cases::table::PaperOptions {
+        json,
+        step,
+        quadrature: quadrature.map(|q| q.parse()).transpose()?,
+        offset,
+        meshes: meshes.map(split),
+        bases: bases.map(split),
+        out,
+        arc,
+        command: std::env::args().collect::<Vec<_>>().join(" "),
+    };
+    rkdms::cases::table::paper(case, &opts)
 }

@@ -1,3 +1,4 @@
 //! Studies that choose defaults from measurements (`rkdms study ...`).
 pub mod basis;
 pub mod bench;
+pub mod bench_shell;
