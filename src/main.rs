@@ -70,6 +70,32 @@ enum Command {
 
 #[derive(Subcommand)]
 enum Bench {
+    /// Double pendulum: real-time factor, time per step by stage, Newton iterations, memory.
+    Dynamics {
+        /// The dynamic scene.
+        #[arg(long, default_value = "scenes/double_pendulum.json")]
+        scene: PathBuf,
+        /// Mesh levels n (n×n×6 per shell), comma separated.
+        #[arg(long, value_delimiter = ',', default_value = "2,4")]
+        meshes: Vec<usize>,
+        /// Simulated time per mesh (s).
+        #[arg(long, default_value_t = 0.1)]
+        t_end: f64,
+        /// Time step (s).
+        #[arg(long, default_value_t = 0.002)]
+        step: f64,
+        /// Jacobian policy: every-iteration, every-step or reuse:K.
+        #[arg(long)]
+        policy: Option<String>,
+        /// Newton rtol / atol overrides.
+        #[arg(long)]
+        rtol: Option<f64>,
+        #[arg(long)]
+        atol: Option<f64>,
+        /// Print one JSON array on stdout.
+        #[arg(long)]
+        json: bool,
+    },
     /// Cost of basis evaluation per quadrature point and per element.
     Basis {
         /// Mesh size n of the n × n × 2 unit square.
@@ -86,6 +112,20 @@ enum Bench {
 
 #[derive(Subcommand)]
 enum Study {
+    /// Double pendulum: mesh convergence, energy order, work-precision, stability map.
+    Dynamics {
+        #[arg(long, default_value = "scenes/double_pendulum.json")]
+        scene: PathBuf,
+        /// Output directory (dynamics.json, dynamics.md, charts).
+        #[arg(long, default_value = "docs/study")]
+        out: PathBuf,
+        /// A small grid (about a minute).
+        #[arg(long)]
+        quick: bool,
+        /// Simulated time per run (s).
+        #[arg(long)]
+        t_end: Option<f64>,
+    },
     /// Compare RKDMS, plain DMS and Bézier over knot offsets and quadrature rules.
     Basis {
         /// Print one JSON object on stdout (progress goes to stderr).
@@ -114,6 +154,15 @@ fn main() -> ExitCode {
         } => run_scene(&scene, out, json, quiet),
         Command::Study {
             what:
+                Study::Dynamics {
+                    scene,
+                    out,
+                    quick,
+                    t_end,
+                },
+        } => study_dynamics(&scene, &out, quick, t_end),
+        Command::Study {
+            what:
                 Study::Basis {
                     json,
                     quick,
@@ -124,6 +173,19 @@ fn main() -> ExitCode {
         Command::Bench {
             what: Bench::Basis { n, reps, json },
         } => bench_basis(n, reps, json),
+        Command::Bench {
+            what:
+                Bench::Dynamics {
+                    scene,
+                    meshes,
+                    t_end,
+                    step,
+                    policy,
+                    rtol,
+                    atol,
+                    json,
+                },
+        } => bench_dynamics(&scene, meshes, t_end, step, policy, rtol, atol, json),
         Command::Paper {
             case,
             json,
@@ -307,4 +369,84 @@ fn paper(
             "unknown paper case '{other}': implemented: clamped-plate (plate-hole, pull-out-cylinder, hemisphere-hole, hemisphere-rect, hemisphere-tri follow)"
         ))),
     }
+}
+
+fn dynamic_scene(path: &std::path::Path) -> rkdms::Result<rkdms::scene::dynamic::DynamicScene> {
+    match rkdms::scene::load(path)? {
+        rkdms::scene::Scene::Dynamic(s) => Ok(s),
+        _ => Err(rkdms::Error::Input(format!(
+            "{}: not a dynamic scene",
+            path.display()
+        ))),
+    }
+}
+
+fn parse_policy(s: &str) -> rkdms::Result<rkdms::integrator::JacobianPolicy> {
+    use rkdms::integrator::JacobianPolicy;
+    match s {
+        "every-iteration" => Ok(JacobianPolicy::EveryIteration),
+        "every-step" => Ok(JacobianPolicy::EveryStep),
+        _ => s
+            .strip_prefix("reuse:")
+            .and_then(|k| k.parse().ok())
+            .map(|max_age| JacobianPolicy::Reuse { max_age })
+            .ok_or_else(|| {
+                rkdms::Error::Input(format!(
+                    "--policy {s}: expected every-iteration, every-step or reuse:K"
+                ))
+            }),
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn bench_dynamics(
+    scene: &std::path::Path,
+    meshes: Vec<usize>,
+    t_end: f64,
+    step: f64,
+    policy: Option<String>,
+    rtol: Option<f64>,
+    atol: Option<f64>,
+    json: bool,
+) -> rkdms::Result<()> {
+    use rkdms::study::bench_dynamics::{BenchOptions, bench, format_table};
+    let sc = dynamic_scene(scene)?;
+    let opts = BenchOptions {
+        meshes,
+        t_end,
+        step,
+        policy: policy.as_deref().map(parse_policy).transpose()?,
+        rtol,
+        atol,
+    };
+    let base = scene.parent().map(|p| p.to_path_buf()).unwrap_or_default();
+    let rows = bench(&sc, &base, &opts)?;
+    if json {
+        println!(
+            "{}",
+            serde_json::to_string(&rows).map_err(|e| rkdms::Error::Input(e.to_string()))?
+        );
+    } else {
+        print!("{}", format_table(&rows));
+    }
+    Ok(())
+}
+
+fn study_dynamics(
+    scene: &std::path::Path,
+    out: &std::path::Path,
+    quick: bool,
+    t_end: Option<f64>,
+) -> rkdms::Result<()> {
+    use rkdms::study::dynamics::{StudyOptions, run, write};
+    let sc = dynamic_scene(scene)?;
+    let mut o = if quick { StudyOptions::quick() } else { StudyOptions::full() };
+    if let Some(t) = t_end {
+        o.t_end = t;
+    }
+    let base = scene.parent().map(|p| p.to_path_buf()).unwrap_or_default();
+    let report = run(&sc, &base, &o, true)?;
+    write(&report, &o, out)?;
+    println!("{}", std::fs::read_to_string(out.join("dynamics.md")).unwrap_or_default());
+    Ok(())
 }

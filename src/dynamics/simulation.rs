@@ -157,9 +157,14 @@ impl Simulation {
             }
             bboxes.push((lo, hi));
             surfaces.push(bs.map.build()?);
+            // Default mass rule: exact cells-deg4 when the stiffness uses cells (same support
+            // pattern); otherwise the stiffness rule itself, whose pattern holds the mass.
             let rule: Rule = match &bs.mass_quadrature {
                 Some(s) => s.parse()?,
-                None => Rule::Cells { degree: 4 },
+                None => match bs.basis.rule()? {
+                    Rule::Cells { .. } => Rule::Cells { degree: 4 },
+                    r => r,
+                },
             };
             let mass_table = body.basis.table(&rule)?;
             let areal = bs.material.density.unwrap() * bs.material.thickness;

@@ -48,7 +48,8 @@ pub struct BodySpec {
     pub material: MaterialSpec,
     #[serde(default)]
     pub control_points: ControlPoints,
-    /// Quadrature rule of the mass integral (default `cells-deg4`).
+    /// Quadrature rule of the mass integral (default `cells-deg4` for cell rules, else the
+    /// stiffness rule, so that the mass fits the stiffness pattern).
     #[serde(default)]
     pub mass_quadrature: Option<String>,
     #[serde(default)]

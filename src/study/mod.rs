@@ -1,3 +1,5 @@
 //! Studies that choose defaults from measurements (`rkdms study ...`).
 pub mod basis;
 pub mod bench;
+pub mod bench_dynamics;
+pub mod dynamics;

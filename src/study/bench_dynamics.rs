@@ -1,0 +1,144 @@
+//! `rkdms bench dynamics`: real-time factor of the double pendulum per mesh, time per step split
+//! into residual / tangent / factorisation / solve, Newton iterations per step, peak memory.
+
+use crate::dynamics::simulation::Simulation;
+use crate::error::Result;
+use crate::integrator::JacobianPolicy;
+use crate::scene::dynamic::{DynamicScene, Overrides};
+use serde::Serialize;
+use std::path::Path;
+use std::time::Instant;
+
+#[derive(Clone, Debug)]
+pub struct BenchOptions {
+    pub meshes: Vec<usize>,
+    /// Simulated time per mesh (s).
+    pub t_end: f64,
+    /// Step (s).
+    pub step: f64,
+    pub policy: Option<JacobianPolicy>,
+    pub rtol: Option<f64>,
+    pub atol: Option<f64>,
+}
+
+#[derive(Clone, Debug, Serialize)]
+pub struct BenchRow {
+    pub mesh: usize,
+    pub dofs: usize,
+    /// Stiffness quadrature points per element (mean).
+    pub points_per_element: f64,
+    pub steps: usize,
+    pub simulated_s: f64,
+    pub wall_s: f64,
+    pub real_time_factor: f64,
+    pub ms_per_step: f64,
+    pub residual_ms_per_step: f64,
+    pub tangent_ms_per_step: f64,
+    pub factorization_ms_per_step: f64,
+    pub solve_ms_per_step: f64,
+    pub newton_per_step: f64,
+    pub factorizations_per_step: f64,
+    pub build_s: f64,
+    pub vm_hwm_kib: Option<u64>,
+    pub max_energy_drift_rel: f64,
+}
+
+/// Peak resident memory of this process (VmHWM, KiB) from /proc/self/status.
+pub fn vm_hwm_kib() -> Option<u64> {
+    let s = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = s.lines().find(|l| l.starts_with("VmHWM:"))?;
+    line.split_whitespace().nth(1)?.parse().ok()
+}
+
+pub fn bench(scene: &DynamicScene, base: &Path, o: &BenchOptions) -> Result<Vec<BenchRow>> {
+    let mut rows = Vec::new();
+    for &n in &o.meshes {
+        let mut s = scene.clone();
+        s.apply(&Overrides {
+            mesh_level: Some(n),
+            max_step: Some(o.step),
+            ..Default::default()
+        })?;
+        if let Some(p) = o.policy {
+            s.integrator.newton.jacobian = p;
+        }
+        if let Some(r) = o.rtol {
+            s.integrator.newton.rtol = r;
+        }
+        if let Some(a) = o.atol {
+            s.integrator.newton.atol = a;
+        }
+        s.validate()?;
+        let tb = Instant::now();
+        let mut sim = Simulation::from_scene(&s, base)?;
+        let build_s = tb.elapsed().as_secs_f64();
+        let e0 = sim.outputs().total;
+        let mgr = sim.mb.total_mass() * s.gravity * crate::dynamics::run::radius_of(&s);
+        let t0 = sim.mb.times;
+        let nsteps = (o.t_end / o.step).round().max(1.0) as usize;
+        let (mut steps, mut newton) = (0, 0);
+        let mut drift: f64 = 0.0;
+        let tw = Instant::now();
+        for _ in 0..nsteps {
+            let st = sim.advance(o.step)?;
+            steps += st.steps;
+            newton += st.newton_iterations;
+            drift = drift.max((sim.outputs().total - e0).abs() / mgr);
+        }
+        let wall = tw.elapsed().as_secs_f64();
+        let t1 = sim.mb.times;
+        let ms = |a: std::time::Duration, b: std::time::Duration| {
+            1e3 * (a - b).as_secs_f64() / steps as f64
+        };
+        rows.push(BenchRow {
+            mesh: n,
+            dofs: sim.num_dofs(),
+            points_per_element: {
+                let t = &sim.mb.bodies[0].body.model.table;
+                t.num_points() as f64 / t.num_elements() as f64
+            },
+            steps,
+            simulated_s: sim.time(),
+            wall_s: wall,
+            real_time_factor: sim.time() / wall,
+            ms_per_step: 1e3 * wall / steps as f64,
+            residual_ms_per_step: ms(t1.residual, t0.residual),
+            tangent_ms_per_step: ms(t1.tangent, t0.tangent),
+            factorization_ms_per_step: ms(t1.factorization, t0.factorization),
+            solve_ms_per_step: ms(t1.solve, t0.solve),
+            newton_per_step: newton as f64 / steps as f64,
+            factorizations_per_step: (t1.factorizations - t0.factorizations) as f64 / steps as f64,
+            build_s,
+            vm_hwm_kib: vm_hwm_kib(),
+            max_energy_drift_rel: drift,
+        });
+    }
+    Ok(rows)
+}
+
+/// The table `rkdms bench dynamics` prints.
+pub fn format_table(rows: &[BenchRow]) -> String {
+    let mut s = String::from(
+        "mesh  dofs  qp/el  steps  RTF       ms/step  resid  tangent  factor  solve  newton/step  fact/step  VmHWM(MiB)  drift/(mgR)\n",
+    );
+    for r in rows {
+        s.push_str(&format!(
+            "{:>4} {:>5} {:>6.1} {:>6}  {:<8.4} {:>8.2} {:>6.2} {:>8.2} {:>7.2} {:>6.2} {:>12.2} {:>10.2} {:>11.1}  {:.3e}\n",
+            r.mesh,
+            r.dofs,
+            r.points_per_element,
+            r.steps,
+            r.real_time_factor,
+            r.ms_per_step,
+            r.residual_ms_per_step,
+            r.tangent_ms_per_step,
+            r.factorization_ms_per_step,
+            r.solve_ms_per_step,
+            r.newton_per_step,
+            r.factorizations_per_step,
+            r.vm_hwm_kib.map(|k| k as f64 / 1024.0).unwrap_or(f64::NAN),
+            r.max_energy_drift_rel
+        ));
+    }
+    s
+}
