@@ -1,4 +1,6 @@
 //! Studies that choose defaults from measurements (`rkdms study ...`).
 pub mod basis;
 pub mod bench;
+pub mod bench_dynamics;
 pub mod bench_shell;
+pub mod dynamics;
