@@ -92,6 +92,9 @@ enum Bench {
         rtol: Option<f64>,
         #[arg(long)]
         atol: Option<f64>,
+        /// Also run the null-space elimination of the joints (no multipliers) for comparison.
+        #[arg(long)]
+        eliminated: bool,
         /// Print one JSON array on stdout.
         #[arg(long)]
         json: bool,
@@ -183,9 +186,10 @@ fn main() -> ExitCode {
                     policy,
                     rtol,
                     atol,
+                    eliminated,
                     json,
                 },
-        } => bench_dynamics(&scene, meshes, t_end, step, policy, rtol, atol, json),
+        } => bench_dynamics(&scene, meshes, t_end, step, policy, rtol, atol, eliminated, json),
         Command::Paper {
             case,
             json,
@@ -407,6 +411,7 @@ fn bench_dynamics(
     policy: Option<String>,
     rtol: Option<f64>,
     atol: Option<f64>,
+    eliminated: bool,
     json: bool,
 ) -> rkdms::Result<()> {
     use rkdms::study::bench_dynamics::{BenchOptions, bench, format_table};
@@ -418,6 +423,7 @@ fn bench_dynamics(
         policy: policy.as_deref().map(parse_policy).transpose()?,
         rtol,
         atol,
+        eliminated,
     };
     let base = scene.parent().map(|p| p.to_path_buf()).unwrap_or_default();
     let rows = bench(&sc, &base, &opts)?;

@@ -38,6 +38,8 @@ fn octant_mass_properties_match_closed_forms() {
         });
         s.bodies.truncate(1);
         s.bodies[0].placement = None;
+        // Stiffness on the default cell rule, mass exact on cells-deg4.
+        s.bodies[0].basis.quadrature = None;
         let sim_body = rkdms::scene::common::build_body(
             &s.bodies[0].mesh,
             &s.bodies[0].map,
@@ -313,4 +315,43 @@ fn radius_override_keeps_the_assembly_consistent() {
     assert!(sim.initial_projection < 1e-3 * side);
     sim.advance(0.004).unwrap();
     assert!(sim.outputs().constraint_violation <= 1e-10);
+}
+
+/// The paper's multiplier form and the exact elimination of the joints give the same motion
+/// (within the Newton tolerance) and the same joint reactions (post-computed for elimination).
+#[test]
+fn multiplier_and_elimination_forms_agree() {
+    use rkdms::dynamics::eliminated::Eliminated;
+    use rkdms::integrator::{DynamicSystem, GenAlpha};
+    let mut sim = Simulation::from_scene(&small(), Path::new(".")).unwrap();
+    let h = 0.002;
+    for _ in 0..10 {
+        sim.advance(h).unwrap();
+    }
+    let zd = sim.outputs().pos_d;
+    let lam = sim.raw_state().lambda.clone();
+    let sim2 = Simulation::from_scene(&small(), Path::new(".")).unwrap();
+    let pd = sim2.named[3].clone();
+    let (mb, st0, integ) = sim2.into_parts();
+    let mut el = Eliminated::new(mb).unwrap();
+    let mut ga = GenAlpha::new(integ.params, integ.newton).unwrap();
+    let u0 = el.reduce_state(&st0.q);
+    assert_eq!(el.num_dofs(), st0.q.len() - 9);
+    let n = el.num_dofs();
+    let mut st = ga.initialize(&mut el, 0.0, u0, vec![0.0; n]).unwrap();
+    for _ in 0..10 {
+        st = ga.step(&mut el, &st, h).unwrap().0;
+    }
+    let q = el.elim.expand(&st.q);
+    let z2 = el.mb.point_position(&pd, &q);
+    for c in 0..3 {
+        assert!((z2[c] - zd[c]).abs() < 1e-7, "{z2:?} vs {zd:?}");
+    }
+    let v = el.elim.expand_homogeneous(&st.v);
+    let a = el.elim.expand_homogeneous(&st.qdd);
+    let l2 = el.reactions(st.t, &q, &v, &a).unwrap();
+    let scale = lam.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+    for (x, y) in l2.iter().zip(&lam) {
+        assert!((x - y).abs() < 1e-4 * scale, "{l2:?} vs {lam:?}");
+    }
 }

@@ -8,17 +8,19 @@ use rkdms::integrator::{
     State,
 };
 
+type ForceFn = Box<dyn Fn(&[f64]) -> (DVector<f64>, DMatrix<f64>)>;
+type ConsOut = (DVector<f64>, DMatrix<f64>, DMatrix<f64>, DVector<f64>);
+type ConsFn = Box<dyn Fn(&[f64], &[f64], &[f64]) -> ConsOut>;
+
 /// A dense test system: `M q'' + K q + f(q) + Φ_qᵀ λ = f_ext`, with user callbacks.
 struct Dense {
     n: usize,
     m: usize,
     mass: DMatrix<f64>,
     /// internal force and its Jacobian
-    force: Box<dyn Fn(&[f64]) -> (DVector<f64>, DMatrix<f64>)>,
+    force: ForceFn,
     /// Φ(q), Φ_q(q), Hessian term ∂(Φ_qᵀλ)/∂q, ζ(q, v)
-    cons: Box<
-        dyn Fn(&[f64], &[f64], &[f64]) -> (DVector<f64>, DMatrix<f64>, DMatrix<f64>, DVector<f64>),
-    >,
+    cons: ConsFn,
     f_ext: DVector<f64>,
     lu: Option<nalgebra::LU<f64, nalgebra::Dyn, nalgebra::Dyn>>,
     factorizations: usize,
@@ -409,4 +411,57 @@ fn spring_mass_chain_mode_and_reaction_second_order() {
         assert!(r > 1.85 && r < 2.2, "{errs:?}");
         assert!(rl > 1.8 && rl < 2.3, "{lerrs:?}");
     }
+}
+
+/// Adaptive steps: fewer steps than the fixed step of the same accuracy on the pendulum, the
+/// error controlled by the tolerance (tighter tolerance, smaller error).
+#[test]
+fn adaptive_steps_follow_the_tolerance() {
+    use rkdms::integrator::Adaptive;
+    let th: f64 = 60f64.to_radians();
+    let quarter = (L / G).sqrt() * ellip_k((th / 2.0).sin());
+    let mut errs = Vec::new();
+    let mut counts = Vec::new();
+    for rtol in [1e-3, 1e-5] {
+        let mut sys = pendulum();
+        let mut ga = GenAlpha::new(
+            GenAlphaParams::from_rho_inf(0.9).unwrap(),
+            NewtonOptions {
+                atol: 1e-12,
+                rtol: 1e-11,
+                atol_lambda: 1e-8,
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        let ad = Adaptive {
+            atol: rtol,
+            rtol,
+            h_min: 1e-9,
+        };
+        let mut s = ga
+            .initialize(
+                &mut sys,
+                0.0,
+                vec![L * th.sin(), -L * th.cos()],
+                vec![0.0, 0.0],
+            )
+            .unwrap();
+        let mut h = 1e-3;
+        let mut steps = 0;
+        while quarter - s.t > 1e-14 {
+            let (s1, used, next, _) = ga
+                .step_adaptive(&mut sys, &s, h, quarter - s.t, &ad)
+                .unwrap();
+            assert!(used <= quarter - s.t + 1e-15);
+            s = s1;
+            h = next;
+            steps += 1;
+        }
+        errs.push((s.q[0].powi(2) + (s.q[1] + L).powi(2)).sqrt());
+        counts.push(steps);
+    }
+    assert!(errs[1] < 0.1 * errs[0], "{errs:?}");
+    assert!(counts[1] > counts[0], "{counts:?}");
+    assert!(errs[1] < 1e-3, "{errs:?}");
 }

@@ -10,6 +10,7 @@
 //! Units SI (m, kg, s, N). DOFs are the current control points of every body, concatenated
 //! (body k occupies `offset_k .. offset_k + 3 n_k`, DOF = offset + 3a + i).
 
+pub mod eliminated;
 pub mod joints;
 pub mod mass;
 pub mod multibody;

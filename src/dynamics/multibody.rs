@@ -267,6 +267,58 @@ impl Multibody {
         [-lambda[3 * j], -lambda[3 * j + 1], -lambda[3 * j + 2]]
     }
 
+    /// Fills each body's iteration block `c_m M + c_k K_t(q)` (values on the body pattern).
+    pub fn form_blocks(&mut self, q: &[f64], coef: MatrixCoefficients) -> Result<()> {
+        let t0 = Instant::now();
+        for b in &mut self.bodies {
+            if coef.c_k != 0.0 {
+                b.load_positions(q);
+                b.body
+                    .model
+                    .tangent(&b.xbuf, &mut b.ktan, &mut b.fbuf)
+                    .map_err(|e| Error::Linalg(format!("body {}: {e}", b.name)))?;
+            }
+            let (m, k) = (b.mass.asm.values(), b.ktan.values());
+            let w = b.work.values_mut();
+            if coef.c_k != 0.0 {
+                for i in 0..w.len() {
+                    w[i] = coef.c_m * m[i] + coef.c_k * k[i];
+                }
+            } else {
+                for i in 0..w.len() {
+                    w[i] = coef.c_m * m[i];
+                }
+            }
+        }
+        self.times.tangent += t0.elapsed();
+        Ok(())
+    }
+
+    /// The block-diagonal global matrix of the last [`Multibody::form_blocks`].
+    pub fn global_block_matrix(&self) -> faer::sparse::SparseColMat<usize, f64> {
+        let n = self.n;
+        let mut col_ptr = vec![0usize];
+        let mut row_idx = Vec::new();
+        let mut vals = Vec::new();
+        for b in &self.bodies {
+            let a = b.work.matrix();
+            for j in 0..a.ncols() {
+                for (&i, &v) in a
+                    .symbolic()
+                    .row_idx_of_col_raw(j)
+                    .iter()
+                    .zip(a.val_of_col(j))
+                {
+                    row_idx.push(i + b.offset);
+                    vals.push(v);
+                }
+                col_ptr.push(row_idx.len());
+            }
+        }
+        let sym = faer::sparse::SymbolicSparseColMat::new_checked(n, n, col_ptr, None, row_idx);
+        faer::sparse::SparseColMat::new(sym, vals)
+    }
+
     fn solve_blocks(&mut self, x: &mut [f64]) -> Result<()> {
         for b in &self.bodies {
             let s = b
@@ -333,27 +385,8 @@ impl DynamicSystem for Multibody {
         coef: MatrixCoefficients,
     ) -> Result<()> {
         self.schur = None;
+        self.form_blocks(q, coef)?;
         for b in &mut self.bodies {
-            let t0 = Instant::now();
-            if coef.c_k != 0.0 {
-                b.load_positions(q);
-                b.body
-                    .model
-                    .tangent(&b.xbuf, &mut b.ktan, &mut b.fbuf)
-                    .map_err(|e| Error::Linalg(format!("body {}: {e}", b.name)))?;
-            }
-            let (m, k) = (b.mass.asm.values(), b.ktan.values());
-            let w = b.work.values_mut();
-            if coef.c_k != 0.0 {
-                for i in 0..w.len() {
-                    w[i] = coef.c_m * m[i] + coef.c_k * k[i];
-                }
-            } else {
-                for i in 0..w.len() {
-                    w[i] = coef.c_m * m[i];
-                }
-            }
-            self.times.tangent += t0.elapsed();
             let t1 = Instant::now();
             if b.solver.is_none() {
                 b.solver = Some(SpdSolver::new(b.work.matrix().symbolic())?);

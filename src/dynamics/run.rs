@@ -238,6 +238,7 @@ pub fn run(scene: &DynamicScene, opts: &RunOptions) -> Result<serde_json::Value>
         "failure": failure,
         "max_energy_drift_rel": max_drift,
         "energy_reference_mgR": mg_r,
+        "total_mass": sim.mb.total_mass(),
         "max_constraint_violation": max_viol,
         "initial_projection": sim.initial_projection,
         "real_time_factor": if wall > 0.0 { sim.time() / wall } else { 0.0 },

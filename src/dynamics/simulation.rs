@@ -339,6 +339,11 @@ impl Simulation {
         })
     }
 
+    /// The multibody system and the current state (for running another formulation on it).
+    pub fn into_parts(self) -> (Multibody, State, GenAlpha) {
+        (self.mb, self.st, self.integ)
+    }
+
     pub fn time(&self) -> f64 {
         self.st.t
     }

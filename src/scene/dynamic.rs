@@ -27,7 +27,7 @@ pub struct DynamicScene {
     /// Named points; `A`, `B`, `C`, `D` are required by the simulation API (A must be the point of
     /// a ground joint: the pivot).
     pub points: std::collections::BTreeMap<String, PointSpec>,
-    pub integrator: IntegratorSpec,
+    pub integrator: Box<IntegratorSpec>,
     #[serde(default)]
     pub output: OutputSpec,
 }

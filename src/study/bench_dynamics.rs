@@ -19,10 +19,14 @@ pub struct BenchOptions {
     pub policy: Option<JacobianPolicy>,
     pub rtol: Option<f64>,
     pub atol: Option<f64>,
+    /// Also run the eliminated form.
+    pub eliminated: bool,
 }
 
 #[derive(Clone, Debug, Serialize)]
 pub struct BenchRow {
+    /// `multipliers` (the paper's index-3 form) or `eliminated` (null-space elimination).
+    pub form: &'static str,
     pub mesh: usize,
     pub dofs: usize,
     /// Stiffness quadrature points per element (mean).
@@ -41,6 +45,10 @@ pub struct BenchRow {
     pub build_s: f64,
     pub vm_hwm_kib: Option<u64>,
     pub max_energy_drift_rel: f64,
+    /// z of D at the end (m).
+    pub final_z_d: f64,
+    /// max |λ − λ_multipliers| at the end (N); 0 for the multiplier form itself.
+    pub reaction_difference: f64,
 }
 
 /// Peak resident memory of this process (VmHWM, KiB) from /proc/self/status.
@@ -90,7 +98,10 @@ pub fn bench(scene: &DynamicScene, base: &Path, o: &BenchOptions) -> Result<Vec<
         let ms = |a: std::time::Duration, b: std::time::Duration| {
             1e3 * (a - b).as_secs_f64() / steps as f64
         };
+        let z_mult = sim.outputs().pos_d[2];
+        let lambda_mult = sim.raw_state().lambda.clone();
         rows.push(BenchRow {
+            form: "multipliers",
             mesh: n,
             dofs: sim.num_dofs(),
             points_per_element: {
@@ -111,19 +122,107 @@ pub fn bench(scene: &DynamicScene, base: &Path, o: &BenchOptions) -> Result<Vec<
             build_s,
             vm_hwm_kib: vm_hwm_kib(),
             max_energy_drift_rel: drift,
+            final_z_d: z_mult,
+            reaction_difference: 0.0,
         });
+        if o.eliminated {
+            rows.push(bench_eliminated(&s, base, n, o, z_mult, &lambda_mult)?);
+        }
     }
     Ok(rows)
+}
+
+/// The same run with the joints eliminated (`Tᵀ A T`, no multipliers); reactions post-computed.
+fn bench_eliminated(
+    s: &DynamicScene,
+    base: &Path,
+    n: usize,
+    o: &BenchOptions,
+    z_mult: f64,
+    lambda_mult: &[f64],
+) -> Result<BenchRow> {
+    use crate::dynamics::eliminated::Eliminated;
+    use crate::integrator::DynamicSystem;
+    let tb = Instant::now();
+    let sim = Simulation::from_scene(s, base)?;
+    let pd = sim.named[3].clone();
+    let (mb, st0, integ) = sim.into_parts();
+    let mut el = Eliminated::new(mb)?;
+    let mut ga = crate::integrator::GenAlpha::new(integ.params, integ.newton)?;
+    let u0 = el.reduce_state(&st0.q);
+    let nr = el.num_dofs();
+    let mut st = ga.initialize(&mut el, 0.0, u0, vec![0.0; nr])?;
+    let build_s = tb.elapsed().as_secs_f64();
+    let energy = |el: &Eliminated, st: &crate::integrator::State| {
+        let q = el.elim.expand(&st.q);
+        let v = el.elim.expand_homogeneous(&st.v);
+        el.mb.kinetic(&v) + el.mb.strain(&q) + el.mb.gravity_potential(&q)
+    };
+    let e0 = energy(&el, &st);
+    let mgr = el.mb.total_mass() * s.gravity * crate::dynamics::run::radius_of(s);
+    let t0 = el.mb.times;
+    let nsteps = (o.t_end / o.step).round().max(1.0) as usize;
+    let mut newton = 0;
+    let mut drift: f64 = 0.0;
+    let tw = Instant::now();
+    for _ in 0..nsteps {
+        let (s1, stt) = ga.step(&mut el, &st, o.step)?;
+        st = s1;
+        newton += stt.iterations;
+        drift = drift.max((energy(&el, &st) - e0).abs() / mgr);
+    }
+    let wall = tw.elapsed().as_secs_f64();
+    let t1 = el.mb.times;
+    let q = el.elim.expand(&st.q);
+    let v = el.elim.expand_homogeneous(&st.v);
+    let a = el.elim.expand_homogeneous(&st.qdd);
+    let lam = el.reactions(st.t, &q, &v, &a)?;
+    let reaction_difference = lam
+        .iter()
+        .zip(lambda_mult)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f64::max);
+    let z = el.mb.point_position(&pd, &q)[2];
+    let ms = |a: std::time::Duration, b: std::time::Duration| {
+        1e3 * (a - b).as_secs_f64() / nsteps as f64
+    };
+    let _ = z_mult;
+    Ok(BenchRow {
+        form: "eliminated",
+        mesh: n,
+        dofs: nr,
+        points_per_element: {
+            let t = &el.mb.bodies[0].body.model.table;
+            t.num_points() as f64 / t.num_elements() as f64
+        },
+        steps: nsteps,
+        simulated_s: st.t,
+        wall_s: wall,
+        real_time_factor: st.t / wall,
+        ms_per_step: 1e3 * wall / nsteps as f64,
+        residual_ms_per_step: ms(t1.residual, t0.residual),
+        tangent_ms_per_step: ms(t1.tangent, t0.tangent),
+        factorization_ms_per_step: ms(t1.factorization, t0.factorization),
+        solve_ms_per_step: ms(t1.solve, t0.solve),
+        newton_per_step: newton as f64 / nsteps as f64,
+        factorizations_per_step: (t1.factorizations - t0.factorizations) as f64 / nsteps as f64,
+        build_s,
+        vm_hwm_kib: vm_hwm_kib(),
+        max_energy_drift_rel: drift,
+        final_z_d: z,
+        reaction_difference,
+    })
 }
 
 /// The table `rkdms bench dynamics` prints.
 pub fn format_table(rows: &[BenchRow]) -> String {
     let mut s = String::from(
-        "mesh  dofs  qp/el  steps  RTF       ms/step  resid  tangent  factor  solve  newton/step  fact/step  VmHWM(MiB)  drift/(mgR)\n",
+        "form         mesh  dofs  qp/el  steps  RTF       ms/step  resid  tangent  factor  solve  newton/step  fact/step  VmHWM(MiB)  drift/(mgR)  z_D(end)  |Δλ|\n",
     );
     for r in rows {
         s.push_str(&format!(
-            "{:>4} {:>5} {:>6.1} {:>6}  {:<8.4} {:>8.2} {:>6.2} {:>8.2} {:>7.2} {:>6.2} {:>12.2} {:>10.2} {:>11.1}  {:.3e}\n",
+            "{:<12} {:>4} {:>5} {:>6.1} {:>6}  {:<8.4} {:>8.2} {:>6.2} {:>8.2} {:>7.2} {:>6.2} {:>12.2} {:>10.2} {:>11.1}  {:.3e}  {:.6}  {:.2e}\n",
+            r.form,
             r.mesh,
             r.dofs,
             r.points_per_element,
@@ -137,7 +236,9 @@ pub fn format_table(rows: &[BenchRow]) -> String {
             r.newton_per_step,
             r.factorizations_per_step,
             r.vm_hwm_kib.map(|k| k as f64 / 1024.0).unwrap_or(f64::NAN),
-            r.max_energy_drift_rel
+            r.max_energy_drift_rel,
+            r.final_z_d,
+            r.reaction_difference
         ));
     }
     s
