@@ -355,3 +355,10 @@ fn multiplier_and_elimination_forms_agree() {
         assert!((x - y).abs() < 1e-4 * scale, "{l2:?} vs {lam:?}");
     }
 }
+
+#[test]
+fn simulation_is_send() {
+    fn assert_send<T: Send>() {}
+    assert_send::<Simulation>();
+    assert_send::<SimState>();
+}

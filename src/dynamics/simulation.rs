@@ -357,7 +357,11 @@ impl Simulation {
         self.integ.params
     }
 
-    /// Integrates from time() to time() + h (see the module docs of the FMU contract).
+    /// Integrates exactly from time() to time() + h with internal generalized-α steps of at most
+    /// the scene's max step: fixed steps use ceil(h / h_max (1 − 1e-12)) equal substeps (so h
+    /// differing from a multiple in the last bits does not add a sliver step) and the end time
+    /// is set to exactly time() + h; adaptive steps even out the last two. A failing substep is
+    /// retried as 2, 4, 8 smaller ones. On Err the state is exactly as before the call.
     pub fn advance(&mut self, h: f64) -> Result<AdvanceStats> {
         if !(h.is_finite() && h > 0.0) {
             return Err(Error::Input(format!(
