@@ -103,7 +103,12 @@ fn mesh_levels() -> Vec<usize> {
 }
 
 fn small() -> DynamicScene {
-    let mut s = scene();
+    // The n = 2 mesh and 2 ms steps keep these tests short (the default scene is n = 4, 1 ms).
+    let mut s = with(Overrides {
+        mesh_level: Some(2),
+        max_step: Some(0.002),
+        ..Default::default()
+    });
     s.output.vtk_every = 0;
     s
 }
@@ -119,8 +124,6 @@ fn advance_hits_end_times_exactly_and_keeps_joints() {
         assert!(p[2].abs() < 5e-3, "{p:?}");
     }
     assert_eq!(o0.kinetic, 0.0);
-    // Static balance at t = 0 in z: the pivot carries the weight minus the inertial force
-    // (here the whole body starts to fall, so only a part): just check the sign.
     let h = 0.0123;
     let s = sim.advance(h).unwrap();
     assert_eq!(s.steps, 7, "ceil(0.0123 / 0.002)");
@@ -323,6 +326,10 @@ fn radius_override_keeps_the_assembly_consistent() {
 fn multiplier_and_elimination_forms_agree() {
     use rkdms::dynamics::eliminated::Eliminated;
     use rkdms::integrator::{DynamicSystem, GenAlpha};
+    let mut tight = small();
+    tight.integrator.newton.rtol = 1e-10;
+    tight.integrator.newton.atol = 1e-12;
+    let small = || tight.clone();
     let mut sim = Simulation::from_scene(&small(), Path::new(".")).unwrap();
     let h = 0.002;
     for _ in 0..10 {
