@@ -369,3 +369,22 @@ fn simulation_is_send() {
     assert_send::<Simulation>();
     assert_send::<SimState>();
 }
+
+/// Adaptive internal steps through the Simulation API: the end time is hit exactly and the
+/// joints hold.
+#[test]
+fn adaptive_advance_hits_the_end_time() {
+    let mut s = small();
+    s.integrator.adaptive = Some(rkdms::integrator::Adaptive {
+        atol: 1e-5,
+        rtol: 1e-4,
+        h_min: 1e-7,
+    });
+    let mut sim = Simulation::from_scene(&s, Path::new(".")).unwrap();
+    let st = sim.advance(0.013).unwrap();
+    assert!(st.steps >= 7, "{st:?}");
+    assert_eq!(sim.time(), 0.013);
+    sim.advance(0.007).unwrap();
+    assert_eq!(sim.time(), 0.013 + 0.007);
+    assert!(sim.outputs().constraint_violation <= 1e-10);
+}
