@@ -189,7 +189,9 @@ fn main() -> ExitCode {
                     eliminated,
                     json,
                 },
-        } => bench_dynamics(&scene, meshes, t_end, step, policy, rtol, atol, eliminated, json),
+        } => bench_dynamics(
+            &scene, meshes, t_end, step, policy, rtol, atol, eliminated, json,
+        ),
         Command::Paper {
             case,
             json,
@@ -446,13 +448,20 @@ fn study_dynamics(
 ) -> rkdms::Result<()> {
     use rkdms::study::dynamics::{StudyOptions, run, write};
     let sc = dynamic_scene(scene)?;
-    let mut o = if quick { StudyOptions::quick() } else { StudyOptions::full() };
+    let mut o = if quick {
+        StudyOptions::quick()
+    } else {
+        StudyOptions::full()
+    };
     if let Some(t) = t_end {
         o.t_end = t;
     }
     let base = scene.parent().map(|p| p.to_path_buf()).unwrap_or_default();
     let report = run(&sc, &base, &o, true)?;
     write(&report, &o, out)?;
-    println!("{}", std::fs::read_to_string(out.join("dynamics.md")).unwrap_or_default());
+    println!(
+        "{}",
+        std::fs::read_to_string(out.join("dynamics.md")).unwrap_or_default()
+    );
     Ok(())
 }
