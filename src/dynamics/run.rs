@@ -156,7 +156,8 @@ pub fn run(scene: &DynamicScene, opts: &RunOptions) -> Result<serde_json::Value>
     let mut failure = None;
     let mut t_vtk = 0.0;
     for i in 0..n_out {
-        match sim.advance(h) {
+        // Output times i·h exactly (no accumulation of rounding in t).
+        match sim.advance((i + 1) as f64 * h - sim.time()) {
             Ok(s) => {
                 steps += s.steps;
                 newton += s.newton_iterations;

@@ -126,8 +126,8 @@ fn one_run(
     };
     let n = (t_end / sample).round() as usize;
     let tw = Instant::now();
-    for _ in 0..n {
-        match sim.advance(sample) {
+    for i in 0..n {
+        match sim.advance((i + 1) as f64 * sample - sim.time()) {
             Ok(st) => {
                 rec.steps += st.steps;
                 rec.newton += st.newton_iterations;
