@@ -10,7 +10,8 @@ use crate::scene::dynamic::DynamicScene;
 use serde_json::json;
 use std::time::Instant;
 
-/// CSV header of the time series (SI units).
+/// CSV header of the time series (SI units); followed by `j<k>_fx, j<k>_fy, j<k>_fz` for every
+/// joint k: the force of the joint on its first body (of the ground, for a ground joint), N.
 pub const CSV_HEADER: [&str; 25] = [
     "t",
     "ax",
@@ -39,7 +40,7 @@ pub const CSV_HEADER: [&str; 25] = [
     "newton",
 ];
 
-fn row(t: f64, o: &Outputs) -> Vec<f64> {
+fn row(t: f64, o: &Outputs, sim: &Simulation) -> Vec<f64> {
     let mut r = vec![t];
     for p in [o.pos_a, o.pos_b, o.pos_c, o.pos_d, o.vel_d, o.reaction_a] {
         r.extend_from_slice(&p);
@@ -52,6 +53,9 @@ fn row(t: f64, o: &Outputs) -> Vec<f64> {
         o.constraint_violation,
         o.newton_iterations as f64,
     ]);
+    for j in 0..sim.mb.joints.len() {
+        r.extend_from_slice(&sim.mb.joint_force(j, &sim.raw_state().lambda));
+    }
     r
 }
 
@@ -64,11 +68,15 @@ pub fn run(scene: &DynamicScene, opts: &RunOptions) -> Result<serde_json::Value>
         msg: e.to_string(),
     })?;
     let out = &scene.output;
+    let mut names: Vec<String> = CSV_HEADER.iter().map(|s| s.to_string()).collect();
+    for j in 0..sim.mb.joints.len() {
+        for c in ["fx", "fy", "fz"] {
+            names.push(format!("j{j}_{c}"));
+        }
+    }
+    let header: Vec<&str> = names.iter().map(|s| s.as_str()).collect();
     let mut csv = if out.csv {
-        Some(CsvWriter::create(
-            &opts.out.join("series.csv"),
-            &CSV_HEADER,
-        )?)
+        Some(CsvWriter::create(&opts.out.join("series.csv"), &header)?)
     } else {
         None
     };
@@ -130,7 +138,7 @@ pub fn run(scene: &DynamicScene, opts: &RunOptions) -> Result<serde_json::Value>
     let mut max_viol = o0.constraint_violation;
     let mut series = vec![(0.0, o0)];
     if let Some(c) = &mut csv {
-        c.row(&row(0.0, &o0))?;
+        c.row(&row(0.0, &o0, &sim))?;
     }
     if let Some(p) = &mut pvd {
         write_vtk(&sim, p)?;
@@ -171,7 +179,7 @@ pub fn run(scene: &DynamicScene, opts: &RunOptions) -> Result<serde_json::Value>
         max_drift = max_drift.max((o.total - e0).abs() / mg_r);
         max_viol = max_viol.max(o.constraint_violation);
         if let Some(c) = &mut csv {
-            c.row(&row(sim.time(), &o))?;
+            c.row(&row(sim.time(), &o, &sim))?;
         }
         if let Some(p) = &mut pvd
             && (i + 1) % out.vtk_every == 0
