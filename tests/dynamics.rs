@@ -38,6 +38,8 @@ fn octant_mass_properties_match_closed_forms() {
         });
         s.bodies.truncate(1);
         s.bodies[0].placement = None;
+        // Stiffness on the default cell rule, mass exact on cells-deg4.
+        s.bodies[0].basis.quadrature = None;
         let sim_body = rkdms::scene::common::build_body(
             &s.bodies[0].mesh,
             &s.bodies[0].map,
@@ -101,7 +103,12 @@ fn mesh_levels() -> Vec<usize> {
 }
 
 fn small() -> DynamicScene {
-    let mut s = scene();
+    // The n = 2 mesh and 2 ms steps keep these tests short (the default scene is n = 4, 1 ms).
+    let mut s = with(Overrides {
+        mesh_level: Some(2),
+        max_step: Some(0.002),
+        ..Default::default()
+    });
     s.output.vtk_every = 0;
     s
 }
@@ -117,8 +124,6 @@ fn advance_hits_end_times_exactly_and_keeps_joints() {
         assert!(p[2].abs() < 5e-3, "{p:?}");
     }
     assert_eq!(o0.kinetic, 0.0);
-    // Static balance at t = 0 in z: the pivot carries the weight minus the inertial force
-    // (here the whole body starts to fall, so only a part): just check the sign.
     let h = 0.0123;
     let s = sim.advance(h).unwrap();
     assert_eq!(s.steps, 7, "ceil(0.0123 / 0.002)");
@@ -312,5 +317,74 @@ fn radius_override_keeps_the_assembly_consistent() {
     assert!((bd - side).abs() < 5e-3 * side, "{bd} vs {side}");
     assert!(sim.initial_projection < 1e-3 * side);
     sim.advance(0.004).unwrap();
+    assert!(sim.outputs().constraint_violation <= 1e-10);
+}
+
+/// The paper's multiplier form and the exact elimination of the joints give the same motion
+/// (within the Newton tolerance) and the same joint reactions (post-computed for elimination).
+#[test]
+fn multiplier_and_elimination_forms_agree() {
+    use rkdms::dynamics::eliminated::Eliminated;
+    use rkdms::integrator::{DynamicSystem, GenAlpha};
+    let mut tight = small();
+    tight.integrator.newton.rtol = 1e-10;
+    tight.integrator.newton.atol = 1e-12;
+    let small = || tight.clone();
+    let mut sim = Simulation::from_scene(&small(), Path::new(".")).unwrap();
+    let h = 0.002;
+    for _ in 0..10 {
+        sim.advance(h).unwrap();
+    }
+    let zd = sim.outputs().pos_d;
+    let lam = sim.raw_state().lambda.clone();
+    let sim2 = Simulation::from_scene(&small(), Path::new(".")).unwrap();
+    let pd = sim2.named[3].clone();
+    let (mb, st0, integ) = sim2.into_parts();
+    let mut el = Eliminated::new(mb).unwrap();
+    let mut ga = GenAlpha::new(integ.params, integ.newton).unwrap();
+    let u0 = el.reduce_state(&st0.q);
+    assert_eq!(el.num_dofs(), st0.q.len() - 9);
+    let n = el.num_dofs();
+    let mut st = ga.initialize(&mut el, 0.0, u0, vec![0.0; n]).unwrap();
+    for _ in 0..10 {
+        st = ga.step(&mut el, &st, h).unwrap().0;
+    }
+    let q = el.elim.expand(&st.q);
+    let z2 = el.mb.point_position(&pd, &q);
+    for c in 0..3 {
+        assert!((z2[c] - zd[c]).abs() < 1e-7, "{z2:?} vs {zd:?}");
+    }
+    let v = el.elim.expand_homogeneous(&st.v);
+    let a = el.elim.expand_homogeneous(&st.qdd);
+    let l2 = el.reactions(st.t, &q, &v, &a).unwrap();
+    let scale = lam.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+    for (x, y) in l2.iter().zip(&lam) {
+        assert!((x - y).abs() < 1e-4 * scale, "{l2:?} vs {lam:?}");
+    }
+}
+
+#[test]
+fn simulation_is_send() {
+    fn assert_send<T: Send>() {}
+    assert_send::<Simulation>();
+    assert_send::<SimState>();
+}
+
+/// Adaptive internal steps through the Simulation API: the end time is hit exactly and the
+/// joints hold.
+#[test]
+fn adaptive_advance_hits_the_end_time() {
+    let mut s = small();
+    s.integrator.adaptive = Some(rkdms::integrator::Adaptive {
+        atol: 1e-5,
+        rtol: 1e-4,
+        h_min: 1e-7,
+    });
+    let mut sim = Simulation::from_scene(&s, Path::new(".")).unwrap();
+    let st = sim.advance(0.013).unwrap();
+    assert!(st.steps >= 7, "{st:?}");
+    assert_eq!(sim.time(), 0.013);
+    sim.advance(0.007).unwrap();
+    assert_eq!(sim.time(), 0.013 + 0.007);
     assert!(sim.outputs().constraint_violation <= 1e-10);
 }
