@@ -21,6 +21,7 @@ pub mod basis;
 pub mod cases;
 pub mod constraints;
 pub mod error;
+pub mod fmi;
 pub mod geom;
 pub mod linalg;
 pub mod mesh;

@@ -61,6 +61,18 @@ enum Command {
         #[arg(long)]
         final_load: Option<f64>,
     },
+    /// Write the FMI 2.0 co-simulation FMU (.fmu) from the release cdylib.
+    Fmu {
+        /// Output file (default: target/fmu/rkdms.fmu).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// The cdylib to package (default: librkdms.so beside this executable).
+        #[arg(long)]
+        library: Option<PathBuf>,
+        /// Repository root holding fmu/ and resources/ (default: the current directory).
+        #[arg(long, default_value = ".")]
+        root: PathBuf,
+    },
     /// Benchmarks that print times and ratios.
     Bench {
         #[command(subcommand)]
@@ -70,6 +82,21 @@ enum Command {
 
 #[derive(Subcommand)]
 enum Bench {
+    /// Overhead of fmi2DoStep + fmi2GetReal over direct calls of the model behind the FMU.
+    Fmu {
+        /// Communication step (s).
+        #[arg(long, default_value_t = 0.01)]
+        h: f64,
+        /// Number of communication steps.
+        #[arg(long, default_value_t = 2000)]
+        steps: usize,
+        /// Repetitions (the best time is reported).
+        #[arg(long, default_value_t = 5)]
+        reps: usize,
+        /// Repository root holding fmu/resources (default: the current directory).
+        #[arg(long, default_value = ".")]
+        root: PathBuf,
+    },
     /// Cost of basis evaluation per quadrature point and per element.
     Basis {
         /// Mesh size n of the n × n × 2 unit square.
@@ -124,6 +151,16 @@ fn main() -> ExitCode {
         Command::Bench {
             what: Bench::Basis { n, reps, json },
         } => bench_basis(n, reps, json),
+        Command::Bench {
+            what:
+                Bench::Fmu {
+                    h,
+                    steps,
+                    reps,
+                    root,
+                },
+        } => bench_fmu(h, steps, reps, &root),
+        Command::Fmu { out, library, root } => write_fmu(out, library, &root),
         Command::Paper {
             case,
             json,
@@ -307,4 +344,87 @@ fn paper(
             "unknown paper case '{other}': implemented: clamped-plate (plate-hole, pull-out-cylinder, hemisphere-hole, hemisphere-rect, hemisphere-tri follow)"
         ))),
     }
+}
+
+fn write_fmu(
+    out: Option<PathBuf>,
+    library: Option<PathBuf>,
+    root: &std::path::Path,
+) -> rkdms::Result<()> {
+    use rkdms::fmi::package::{PackageInputs, write_fmu};
+    let mut inputs = PackageInputs::from_repo(root);
+    inputs.library = match library {
+        Some(l) => l,
+        None => std::env::current_exe()
+            .ok()
+            .and_then(|e| e.parent().map(|d| d.join("librkdms.so")))
+            .unwrap_or(inputs.library),
+    };
+    let out = out.unwrap_or_else(|| root.join("target/fmu/rkdms.fmu"));
+    let entries = write_fmu(&inputs, &out)?;
+    println!("wrote {} ({} from {})", out.display(), entries.join(", "), inputs.library.display());
+    Ok(())
+}
+
+fn bench_fmu(h: f64, steps: usize, reps: usize, root: &std::path::Path) -> rkdms::Result<()> {
+    use rkdms::fmi::host::Host;
+    use rkdms::fmi::model::{Overrides, build_model};
+    use rkdms::fmi::variables::{Causality, DEFAULT_SCENE, Type, VARIABLES, guid};
+    use std::time::Instant;
+    let res = std::fs::canonicalize(root.join("fmu/resources")).map_err(|e| rkdms::Error::Io {
+        path: root.join("fmu/resources").display().to_string(),
+        msg: e.to_string(),
+    })?;
+    let uri = format!("file://{}", res.display());
+    let outs: Vec<u32> = (0..VARIABLES.len() as u32)
+        .filter(|&i| {
+            let v = &VARIABLES[i as usize];
+            v.causality == Causality::Output && v.ty == Type::Real
+        })
+        .collect();
+    let (mut best_direct, mut best_fmu) = (f64::INFINITY, f64::INFINITY);
+    let (mut last_direct, mut last_fmu) = (Vec::new(), Vec::new());
+    for _ in 0..reps {
+        let t0 = Instant::now();
+        let mut m = build_model(&res.join(DEFAULT_SCENE), &Overrides::default())?;
+        for _ in 0..steps {
+            m.advance(h)?;
+            std::hint::black_box(m.outputs());
+        }
+        best_direct = best_direct.min(t0.elapsed().as_secs_f64());
+        let o = m.outputs();
+        last_direct = vec![o.pos_d[0], o.pos_d[1], o.pos_d[2], o.total];
+
+        let t0 = Instant::now();
+        let mut f = Host::new("bench", &guid(), &uri, false)
+            .ok_or_else(|| rkdms::Error::Input("fmi2Instantiate returned NULL".into()))?;
+        if f.initialize(0.0, None) != 0 {
+            return Err(rkdms::Error::Input(format!("initialization failed: {}", f.log_text())));
+        }
+        let mut vals = Vec::new();
+        for i in 0..steps {
+            if f.do_step(i as f64 * h, h) != 0 {
+                return Err(rkdms::Error::Input(format!("fmi2DoStep failed: {}", f.log_text())));
+            }
+            vals = std::hint::black_box(f.get_real(&outs).1);
+        }
+        best_fmu = best_fmu.min(t0.elapsed().as_secs_f64());
+        let pick = |name: &str| vals[outs.iter().position(|&i| VARIABLES[i as usize].name == name).unwrap()];
+        last_fmu = vec![pick("D.x"), pick("D.y"), pick("D.z"), pick("E_total")];
+    }
+    let diff = last_direct
+        .iter()
+        .zip(&last_fmu)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f64::max);
+    println!(
+        "bench fmu: {steps} steps of h = {h} s (plumbing model), best of {reps}\n  direct advance+outputs: {:.3} ms ({:.2} us/step)\n  fmi2DoStep+fmi2GetReal({} outputs): {:.3} ms ({:.2} us/step)\n  overhead: {:+.2} %\n  max |direct - FMU| of D and E_total at the end: {diff:e}",
+        best_direct * 1e3,
+        best_direct * 1e6 / steps as f64,
+        outs.len(),
+        best_fmu * 1e3,
+        best_fmu * 1e6 / steps as f64,
+        100.0 * (best_fmu / best_direct - 1.0),
+    );
+    Ok(())
 }

@@ -1,0 +1,655 @@
+//! One FMU instance: variable values, the model, the state machine and the FMU-state snapshots.
+//! All state lives here (behind the `fmi2Component` pointer); there is no global mutable state.
+
+use super::logging::{self, LogSink};
+use super::model::{CoSimModel, Outputs, Overrides, build_model};
+use super::state_machine::State;
+use super::types::*;
+use super::uri::file_uri_to_path;
+use super::variables::{
+    self, Causality, MESH_LEVELS, Out, REAL_PARAMS, Slot, Start, Type, VARIABLES, Variable,
+};
+use serde::{Deserialize, Serialize};
+use std::ffi::CString;
+use std::path::{Path, PathBuf};
+
+/// Marks a live `Instance` (catches some stale or foreign pointers before they are used).
+pub const INSTANCE_MAGIC: u64 = 0x524b_444d_5346_4d49;
+/// Marks a live `Snapshot`.
+pub const SNAPSHOT_MAGIC: u64 = 0x524b_444d_5353_4e50;
+
+/// Relative tolerance of time comparisons (communication points, stop time), scaled by
+/// max(1, |t|): communication points computed as t0 + n·h by masters differ in the last bits.
+pub const TIME_RTOL: f64 = 1e-9;
+
+/// Why a call failed.
+#[derive(Debug)]
+pub enum Fail {
+    /// Bad argument or value: fmi2Error, nothing was changed, the state is kept.
+    Arg(String),
+    /// The instance cannot continue: fmi2Error and the error state (recover by Reset or
+    /// SetFMUstate).
+    Error(String),
+}
+
+pub type Res<T = fmi2Status> = std::result::Result<T, Fail>;
+
+/// Settable values (parameters and inputs).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Values {
+    pub reals: [f64; 9],
+    pub mesh_level: i32,
+    pub scene: String,
+    pub inputs: [f64; 6],
+}
+
+impl Default for Values {
+    fn default() -> Self {
+        let mut v = Values {
+            reals: [0.0; 9],
+            mesh_level: 0,
+            scene: String::new(),
+            inputs: [0.0; 6],
+        };
+        for var in VARIABLES {
+            match (var.slot, var.start) {
+                (Slot::RealParam(i), Start::Real(x)) => v.reals[i] = x,
+                (Slot::Input(i), Start::Real(x)) => v.inputs[i] = x,
+                (Slot::MeshLevel, Start::Integer(x)) => v.mesh_level = x,
+                (Slot::Scene, Start::String(s)) => v.scene = s.to_string(),
+                _ => {}
+            }
+        }
+        v
+    }
+}
+
+impl Values {
+    fn overrides(&self) -> Overrides {
+        let r = |name: &str| Some(self.reals[REAL_PARAMS.iter().position(|n| *n == name).unwrap()]);
+        Overrides {
+            young: r("young"),
+            poisson: r("poisson"),
+            density: r("density"),
+            radius: r("radius"),
+            thickness: r("thickness"),
+            gravity: r("gravity"),
+            rho_inf: r("rho_inf"),
+            max_step: r("max_step"),
+            tolerance: r("tolerance"),
+            mesh_level: Some(self.mesh_level as usize),
+        }
+    }
+}
+
+/// What a model was built from; equal configs give identical models.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct BuildConfig {
+    pub scene: PathBuf,
+    pub overrides: Overrides,
+}
+
+/// The FMI-side part of an FMU state.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct FmiSaved {
+    pub state: State,
+    pub time: f64,
+    pub start_time: f64,
+    pub stop_time: Option<f64>,
+    pub values: Values,
+    pub terminated: bool,
+    pub last_successful_time: f64,
+    pub built: Option<BuildConfig>,
+}
+
+/// An FMU state as handed to the master (`fmi2FMUstate` points to one).
+pub struct Snapshot {
+    pub magic: u64,
+    pub num_dofs: u64,
+    pub fmi: FmiSaved,
+    pub model: Option<Vec<u8>>,
+}
+
+pub struct Instance {
+    pub magic: u64,
+    pub log: LogSink,
+    pub state: State,
+    pub guid: String,
+    resources: std::result::Result<PathBuf, String>,
+    pub values: Values,
+    pub time: f64,
+    start_time: f64,
+    stop_time: Option<f64>,
+    model: Option<Box<dyn CoSimModel>>,
+    built: Option<BuildConfig>,
+    outputs: Outputs,
+    pub terminated: bool,
+    pub last_successful_time: f64,
+    /// Strings returned by GetString stay valid until the next call on this instance.
+    pub strings: Vec<CString>,
+    test_hooks: bool,
+    panic_on_step: bool,
+}
+
+fn out_value(o: &Outputs, k: Out) -> f64 {
+    match k {
+        Out::PosA(i) => o.pos_a[i],
+        Out::PosB(i) => o.pos_b[i],
+        Out::PosC(i) => o.pos_c[i],
+        Out::PosD(i) => o.pos_d[i],
+        Out::VelD(i) => o.vel_d[i],
+        Out::ReactionA(i) => o.reaction_a[i],
+        Out::Kinetic => o.kinetic,
+        Out::Strain => o.strain,
+        Out::GravityPotential => o.gravity_potential,
+        Out::Total => o.total,
+        Out::ConstraintViolation => o.constraint_violation,
+        Out::NewtonIterations => o.newton_iterations as f64,
+        Out::Steps => o.steps as f64,
+    }
+}
+
+fn var(vr: fmi2ValueReference, ty: Type) -> Res<&'static Variable> {
+    variables::lookup(vr, ty).ok_or_else(|| {
+        Fail::Arg(format!(
+            "value reference {vr} is not a {ty:?} variable of this FMU"
+        ))
+    })
+}
+
+fn close(a: f64, b: f64) -> bool {
+    (a - b).abs() <= TIME_RTOL * a.abs().max(b.abs()).max(1.0)
+}
+
+impl Instance {
+    pub fn new(log: LogSink, resource_location: Option<&str>) -> Instance {
+        let resources = match resource_location {
+            None => Err("no resource location was given".to_string()),
+            Some(u) => file_uri_to_path(u),
+        };
+        Instance {
+            magic: INSTANCE_MAGIC,
+            log,
+            state: State::Instantiated,
+            guid: variables::guid(),
+            resources,
+            values: Values::default(),
+            time: 0.0,
+            start_time: 0.0,
+            stop_time: None,
+            model: None,
+            built: None,
+            outputs: Outputs::default(),
+            terminated: false,
+            last_successful_time: 0.0,
+            strings: Vec::new(),
+            test_hooks: std::env::var(variables::TEST_PANIC_ENV).as_deref() == Ok("1"),
+            panic_on_step: false,
+        }
+    }
+
+    pub fn resources(&self) -> std::result::Result<&Path, &str> {
+        self.resources.as_deref().map_err(|e| e.as_str())
+    }
+
+    /// Back to the state right after Instantiate, all variables at their defaults.
+    pub fn reset(&mut self) {
+        self.state = State::Instantiated;
+        self.values = Values::default();
+        self.time = 0.0;
+        self.start_time = 0.0;
+        self.stop_time = None;
+        self.model = None;
+        self.built = None;
+        self.outputs = Outputs::default();
+        self.terminated = false;
+        self.last_successful_time = 0.0;
+        self.panic_on_step = false;
+    }
+
+    pub fn setup_experiment(&mut self, start: f64, stop: Option<f64>) -> Res {
+        if !start.is_finite() {
+            return Err(Fail::Arg(format!("startTime = {start} is not finite")));
+        }
+        if let Some(s) = stop {
+            if !(s.is_finite() && s >= start) {
+                return Err(Fail::Arg(format!(
+                    "stopTime = {s} must be finite and >= startTime = {start}"
+                )));
+            }
+        }
+        self.start_time = start;
+        self.time = start;
+        self.stop_time = stop;
+        Ok(fmi2OK)
+    }
+
+    fn scene_path(&self) -> Res<PathBuf> {
+        let s = self.values.scene.as_str();
+        if s.is_empty() {
+            return Err(Fail::Error("variable scene: empty file name".into()));
+        }
+        if s.starts_with("file:") {
+            return file_uri_to_path(s).map_err(|e| Fail::Error(format!("variable scene: {e}")));
+        }
+        let p = Path::new(s);
+        if p.is_absolute() {
+            return Ok(p.to_path_buf());
+        }
+        match &self.resources {
+            Ok(r) => Ok(r.join(p)),
+            Err(e) => Err(Fail::Error(format!(
+                "variable scene = \"{s}\" is relative to the FMU resources, but {e}"
+            ))),
+        }
+    }
+
+    /// Builds the model if there is none or the parameters changed since it was built.
+    fn ensure_model(&mut self) -> Res<()> {
+        let cfg = BuildConfig {
+            scene: self.scene_path()?,
+            overrides: self.values.overrides(),
+        };
+        if self.model.is_some() && self.built.as_ref() == Some(&cfg) {
+            return Ok(());
+        }
+        self.build(cfg)
+    }
+
+    fn build(&mut self, cfg: BuildConfig) -> Res<()> {
+        self.model = None;
+        self.built = None;
+        let m = build_model(&cfg.scene, &cfg.overrides)
+            .map_err(|e| Fail::Error(format!("cannot build the model: {e}")))?;
+        self.log.log(
+            fmi2OK,
+            logging::EVENTS,
+            &format!(
+                "model built from {} ({} DOFs)",
+                cfg.scene.display(),
+                m.num_dofs()
+            ),
+        );
+        self.outputs = m.outputs();
+        self.model = Some(m);
+        self.built = Some(cfg);
+        self.apply_inputs();
+        Ok(())
+    }
+
+    fn apply_inputs(&mut self) {
+        if let Some(m) = self.model.as_mut() {
+            let i = self.values.inputs;
+            m.set_pivot_position([i[0], i[1], i[2]]);
+            m.set_force_d([i[3], i[4], i[5]]);
+        }
+    }
+
+    pub fn exit_initialization_mode(&mut self) -> Res {
+        self.ensure_model()?;
+        self.time = self.start_time;
+        self.last_successful_time = self.start_time;
+        self.state = State::StepComplete;
+        Ok(fmi2OK)
+    }
+
+    /// Which variables a Set may change in the current state (spec §4.2.4).
+    fn check_settable(&self, v: &Variable) -> Res<()> {
+        match (v.causality, self.state) {
+            (Causality::Output, _) => Err(Fail::Arg(format!(
+                "variable {} is an output and cannot be set",
+                v.name
+            ))),
+            (Causality::Parameter, State::StepComplete) => Err(Fail::Arg(format!(
+                "variable {} is a fixed parameter: set it before fmi2ExitInitializationMode",
+                v.name
+            ))),
+            _ => Ok(()),
+        }
+    }
+
+    pub fn set_real(&mut self, vrs: &[fmi2ValueReference], vals: &[f64]) -> Res {
+        let mut todo = Vec::with_capacity(vrs.len());
+        for (&vr, &x) in vrs.iter().zip(vals) {
+            let v = var(vr, Type::Real)?;
+            self.check_settable(v)?;
+            variables::check_real(v, x).map_err(Fail::Arg)?;
+            todo.push((v.slot, x));
+        }
+        for (slot, x) in todo {
+            match slot {
+                Slot::RealParam(i) => self.values.reals[i] = x,
+                Slot::Input(i) => self.values.inputs[i] = x,
+                _ => unreachable!("only real parameters and inputs pass check_settable"),
+            }
+        }
+        Ok(fmi2OK)
+    }
+
+    pub fn set_integer(&mut self, vrs: &[fmi2ValueReference], vals: &[i32]) -> Res {
+        let mut todo = Vec::with_capacity(vrs.len());
+        for (&vr, &x) in vrs.iter().zip(vals) {
+            if vr == variables::TEST_PANIC_VR && self.test_hooks {
+                match x {
+                    1 => self.panic_on_step = true,
+                    2 => panic!("forced panic in fmi2SetInteger (test hook)"),
+                    _ => self.panic_on_step = false,
+                }
+                continue;
+            }
+            let v = var(vr, Type::Integer)?;
+            self.check_settable(v)?;
+            if !MESH_LEVELS.contains(&x) {
+                return Err(Fail::Arg(format!(
+                    "variable {}: value {x} is out of range {MESH_LEVELS:?}",
+                    v.name
+                )));
+            }
+            todo.push(x);
+        }
+        for x in todo {
+            self.values.mesh_level = x;
+        }
+        Ok(fmi2OK)
+    }
+
+    pub fn set_string(&mut self, vrs: &[fmi2ValueReference], vals: &[String]) -> Res {
+        for &vr in vrs {
+            let v = var(vr, Type::String)?;
+            self.check_settable(v)?;
+        }
+        if let Some(s) = vals.iter().find(|s| s.is_empty()) {
+            return Err(Fail::Arg(format!("variable scene: empty value \"{s}\"")));
+        }
+        if let Some(s) = vals.last() {
+            self.values.scene = s.clone();
+        }
+        Ok(fmi2OK)
+    }
+
+    /// Outputs need the model; in initialization mode it is built on first demand.
+    fn outputs_now(&mut self) -> Res<Outputs> {
+        if self.state == State::InitializationMode {
+            self.ensure_model()?;
+        }
+        if self.model.is_none() {
+            return Err(Fail::Arg(
+                "outputs are not available: the model was not built".into(),
+            ));
+        }
+        Ok(self.outputs)
+    }
+
+    pub fn get_real(&mut self, vrs: &[fmi2ValueReference], out: &mut [f64]) -> Res {
+        let vs = vrs
+            .iter()
+            .map(|&vr| var(vr, Type::Real))
+            .collect::<Res<Vec<_>>>()?;
+        let o = if vs.iter().any(|v| v.causality == Causality::Output) {
+            Some(self.outputs_now()?)
+        } else {
+            None
+        };
+        for (v, x) in vs.iter().zip(out.iter_mut()) {
+            *x = match v.slot {
+                Slot::RealParam(i) => self.values.reals[i],
+                Slot::Input(i) => self.values.inputs[i],
+                Slot::Out(k) => out_value(o.as_ref().unwrap(), k),
+                _ => unreachable!("real variables only"),
+            };
+        }
+        Ok(fmi2OK)
+    }
+
+    pub fn get_integer(&mut self, vrs: &[fmi2ValueReference], out: &mut [i32]) -> Res {
+        let vs = vrs
+            .iter()
+            .map(|&vr| var(vr, Type::Integer))
+            .collect::<Res<Vec<_>>>()?;
+        let o = if vs.iter().any(|v| v.causality == Causality::Output) {
+            Some(self.outputs_now()?)
+        } else {
+            None
+        };
+        for (v, x) in vs.iter().zip(out.iter_mut()) {
+            *x = match v.slot {
+                Slot::MeshLevel => self.values.mesh_level,
+                Slot::Out(k) => out_value(o.as_ref().unwrap(), k).min(i32::MAX as f64) as i32,
+                _ => unreachable!("integer variables only"),
+            };
+        }
+        Ok(fmi2OK)
+    }
+
+    pub fn get_string(&mut self, vrs: &[fmi2ValueReference]) -> Res<Vec<*const fmi2Char>> {
+        for &vr in vrs {
+            var(vr, Type::String)?;
+        }
+        self.strings = vrs
+            .iter()
+            .map(|_| CString::new(self.values.scene.replace('\0', "")).unwrap_or_default())
+            .collect();
+        Ok(self.strings.iter().map(|s| s.as_ptr()).collect())
+    }
+
+    pub fn do_step(&mut self, t: f64, h: f64) -> Res {
+        if !(h.is_finite() && h > 0.0) {
+            return Err(Fail::Arg(format!(
+                "communicationStepSize = {h} must be finite and > 0"
+            )));
+        }
+        if !t.is_finite() || !close(t, self.time) {
+            return Err(Fail::Arg(format!(
+                "currentCommunicationPoint = {t} differs from the FMU time {}",
+                self.time
+            )));
+        }
+        if let Some(stop) = self.stop_time {
+            if t + h > stop && !close(t + h, stop) {
+                return Err(Fail::Arg(format!(
+                    "step to {} goes past stopTime = {stop}",
+                    t + h
+                )));
+            }
+        }
+        if self.panic_on_step {
+            panic!(
+                "forced panic in fmi2DoStep (test hook {})",
+                variables::TEST_PANIC_ENV
+            );
+        }
+        self.apply_inputs();
+        let m = self
+            .model
+            .as_mut()
+            .ok_or_else(|| Fail::Error("no model in stepComplete".into()))?;
+        match m.advance(h) {
+            Ok(_) => {
+                self.outputs = m.outputs();
+                self.time = t + h;
+                self.last_successful_time = self.time;
+                Ok(fmi2OK)
+            }
+            Err(e) => {
+                // The model kept its state at t: a master may stop or roll back.
+                self.terminated = true;
+                self.last_successful_time = self.time;
+                self.state = State::StepFailed;
+                self.log.log(
+                    fmi2Discard,
+                    logging::DISCARD,
+                    &format!(
+                        "fmi2DoStep from t = {t} with h = {h} failed, state kept at t = {}: {e}",
+                        self.time
+                    ),
+                );
+                Ok(fmi2Discard)
+            }
+        }
+    }
+
+    pub fn snapshot(&self) -> Res<Snapshot> {
+        let model = match &self.model {
+            Some(m) => Some(m.state().map_err(|e| Fail::Arg(e.to_string()))?),
+            None => None,
+        };
+        Ok(Snapshot {
+            magic: SNAPSHOT_MAGIC,
+            num_dofs: self.model.as_ref().map_or(0, |m| m.num_dofs() as u64),
+            fmi: FmiSaved {
+                state: self.state,
+                time: self.time,
+                start_time: self.start_time,
+                stop_time: self.stop_time,
+                values: self.values.clone(),
+                terminated: self.terminated,
+                last_successful_time: self.last_successful_time,
+                built: self.built.clone(),
+            },
+            model,
+        })
+    }
+
+    pub fn restore(&mut self, s: &Snapshot) -> Res {
+        if matches!(
+            s.fmi.state,
+            State::StartEnd | State::StepInProgress | State::Fatal
+        ) {
+            return Err(Fail::Arg(format!(
+                "FMU state holds the illegal state {:?}",
+                s.fmi.state
+            )));
+        }
+        match (&s.model, &s.fmi.built) {
+            (Some(bytes), Some(cfg)) => {
+                if self.model.is_none() || self.built.as_ref() != Some(cfg) {
+                    self.build(cfg.clone())?;
+                }
+                let m = self.model.as_mut().expect("built above");
+                if m.num_dofs() as u64 != s.num_dofs {
+                    return Err(Fail::Error(format!(
+                        "FMU state has {} DOFs, the model {}",
+                        s.num_dofs,
+                        m.num_dofs()
+                    )));
+                }
+                m.set_state(bytes).map_err(|e| Fail::Error(e.to_string()))?;
+                self.outputs = m.outputs();
+            }
+            (None, _) => {
+                self.model = None;
+                self.built = None;
+                self.outputs = Outputs::default();
+            }
+            (Some(_), None) => {
+                return Err(Fail::Arg(
+                    "FMU state: model data without its configuration".into(),
+                ));
+            }
+        }
+        let f = &s.fmi;
+        self.state = f.state;
+        self.time = f.time;
+        self.start_time = f.start_time;
+        self.stop_time = f.stop_time;
+        self.values = f.values.clone();
+        self.terminated = f.terminated;
+        self.last_successful_time = f.last_successful_time;
+        Ok(fmi2OK)
+    }
+}
+
+/// Serialized FMU state layout (all integers little-endian):
+/// `"RKDMSFMU"`, format version u32, GUID length u32 + GUID bytes, DOF count u64,
+/// FMI part length u64 + JSON, model part length u64 (u64::MAX: no model) + bytes,
+/// FNV-1a 64 checksum of everything before it. Floats inside are exact (round-trip JSON).
+pub const SER_MAGIC: &[u8; 8] = b"RKDMSFMU";
+pub const SER_VERSION: u32 = 1;
+
+fn fnv(bytes: &[u8]) -> u64 {
+    let mut h: u64 = 0xcbf29ce484222325;
+    for b in bytes {
+        h ^= *b as u64;
+        h = h.wrapping_mul(0x100000001b3);
+    }
+    h
+}
+
+pub fn serialize(s: &Snapshot, guid: &str) -> Res<Vec<u8>> {
+    let fmi = serde_json::to_vec(&s.fmi).map_err(|e| Fail::Arg(format!("FMU state: {e}")))?;
+    let mut out = Vec::new();
+    out.extend_from_slice(SER_MAGIC);
+    out.extend_from_slice(&SER_VERSION.to_le_bytes());
+    out.extend_from_slice(&(guid.len() as u32).to_le_bytes());
+    out.extend_from_slice(guid.as_bytes());
+    out.extend_from_slice(&s.num_dofs.to_le_bytes());
+    out.extend_from_slice(&(fmi.len() as u64).to_le_bytes());
+    out.extend_from_slice(&fmi);
+    match &s.model {
+        Some(m) => {
+            out.extend_from_slice(&(m.len() as u64).to_le_bytes());
+            out.extend_from_slice(m);
+        }
+        None => out.extend_from_slice(&u64::MAX.to_le_bytes()),
+    }
+    let c = fnv(&out);
+    out.extend_from_slice(&c.to_le_bytes());
+    Ok(out)
+}
+
+pub fn deserialize(b: &[u8], guid: &str) -> Res<Snapshot> {
+    let bad = |why: &str| Fail::Arg(format!("serialized FMU state ({} bytes): {why}", b.len()));
+    if b.len() < 8 + 4 + 4 + 8 + 8 + 8 + 8 {
+        return Err(bad("too short"));
+    }
+    let (body, tail) = b.split_at(b.len() - 8);
+    if fnv(body).to_le_bytes() != tail {
+        return Err(bad("checksum mismatch (corrupted or truncated)"));
+    }
+    let mut pos = 0usize;
+    let mut take = |n: usize| -> Res<&[u8]> {
+        let end = pos
+            .checked_add(n)
+            .filter(|&e| e <= body.len())
+            .ok_or_else(|| bad("truncated"))?;
+        let s = &body[pos..end];
+        pos = end;
+        Ok(s)
+    };
+    if take(8)? != SER_MAGIC {
+        return Err(bad("not an rkdms FMU state (magic)"));
+    }
+    let ver = u32::from_le_bytes(take(4)?.try_into().unwrap());
+    if ver != SER_VERSION {
+        return Err(bad(&format!(
+            "format version {ver}, this FMU reads {SER_VERSION}"
+        )));
+    }
+    let gl = u32::from_le_bytes(take(4)?.try_into().unwrap()) as usize;
+    let g = take(gl)?;
+    if g != guid.as_bytes() {
+        return Err(bad(&format!(
+            "saved by another FMU (GUID {})",
+            String::from_utf8_lossy(g)
+        )));
+    }
+    let num_dofs = u64::from_le_bytes(take(8)?.try_into().unwrap());
+    let fl = u64::from_le_bytes(take(8)?.try_into().unwrap());
+    let fmi_bytes = take(usize::try_from(fl).map_err(|_| bad("length"))?)?;
+    let fmi: FmiSaved = serde_json::from_slice(fmi_bytes).map_err(|e| bad(&e.to_string()))?;
+    let ml = u64::from_le_bytes(take(8)?.try_into().unwrap());
+    let model = if ml == u64::MAX {
+        None
+    } else {
+        Some(take(usize::try_from(ml).map_err(|_| bad("length"))?)?.to_vec())
+    };
+    if pos != body.len() {
+        return Err(bad("trailing bytes"));
+    }
+    Ok(Snapshot {
+        magic: SNAPSHOT_MAGIC,
+        num_dofs,
+        fmi,
+        model,
+    })
+}

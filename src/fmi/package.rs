@@ -1,0 +1,92 @@
+//! Writes the `.fmu` archive (FMI 2.0 §2.3): `modelDescription.xml` at the root,
+//! `binaries/linux64/<modelIdentifier>.so`, `resources/` and `documentation/index.html`.
+//! Deflate only, no Zip64, forward slashes, fixed timestamps (reproducible archives).
+
+use super::model_description;
+use super::variables::{DEFAULT_SCENE, MODEL_IDENTIFIER};
+use crate::error::{Error, Result};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+/// Where the archive's pieces come from.
+pub struct PackageInputs {
+    /// The release cdylib (`target/release/librkdms.so`).
+    pub library: PathBuf,
+    /// The default scene stored as `resources/double_pendulum.json`.
+    pub scene: PathBuf,
+    /// `documentation/index.html`.
+    pub documentation: PathBuf,
+}
+
+impl PackageInputs {
+    /// The project's defaults relative to the repository root: the shell scene
+    /// `resources/double_pendulum.json` if it exists, else the plumbing scene in `fmu/resources/`.
+    pub fn from_repo(root: &Path) -> PackageInputs {
+        let real = root.join("resources").join(DEFAULT_SCENE);
+        PackageInputs {
+            library: root.join("target/release/librkdms.so"),
+            scene: if real.exists() {
+                real
+            } else {
+                root.join("fmu/resources").join(DEFAULT_SCENE)
+            },
+            documentation: root.join("fmu/documentation/index.html"),
+        }
+    }
+}
+
+fn read(p: &Path) -> Result<Vec<u8>> {
+    std::fs::read(p).map_err(|e| Error::Io {
+        path: p.display().to_string(),
+        msg: e.to_string(),
+    })
+}
+
+/// Writes the archive to `out`; returns the list of entry names.
+pub fn write_fmu(inputs: &PackageInputs, out: &Path) -> Result<Vec<String>> {
+    let entries: Vec<(String, Vec<u8>, u32)> = vec![
+        (
+            "modelDescription.xml".into(),
+            model_description::xml(None).into_bytes(),
+            0o644,
+        ),
+        (
+            format!("binaries/linux64/{MODEL_IDENTIFIER}.so"),
+            read(&inputs.library)?,
+            0o755,
+        ),
+        (
+            format!("resources/{DEFAULT_SCENE}"),
+            read(&inputs.scene)?,
+            0o644,
+        ),
+        (
+            "documentation/index.html".into(),
+            read(&inputs.documentation)?,
+            0o644,
+        ),
+    ];
+    let io = |e: std::io::Error| Error::Io {
+        path: out.display().to_string(),
+        msg: e.to_string(),
+    };
+    let zerr = |e: zip::result::ZipError| Error::Io {
+        path: out.display().to_string(),
+        msg: e.to_string(),
+    };
+    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(io)?;
+    }
+    let file = std::fs::File::create(out).map_err(io)?;
+    let mut z = zip::ZipWriter::new(file);
+    for (name, data, mode) in &entries {
+        let opts = zip::write::SimpleFileOptions::default()
+            .compression_method(zip::CompressionMethod::Deflated)
+            .last_modified_time(zip::DateTime::default())
+            .unix_permissions(*mode);
+        z.start_file(name.as_str(), opts).map_err(zerr)?;
+        z.write_all(data).map_err(io)?;
+    }
+    z.finish().map_err(zerr)?;
+    Ok(entries.into_iter().map(|e| e.0).collect())
+}

@@ -1,0 +1,410 @@
+//! The one table of FMU variables: value references, names, types, causality, variability,
+//! start values and units. `modelDescription.xml`, the GUID and the getters/setters of
+//! [`super::instance`] all read this table, so they cannot disagree.
+//!
+//! Value references are the table indices (unique across types). Units are SI.
+
+/// Model identifier: the C identifier of the FMU and the file name of its binary
+/// (`binaries/linux64/rkdms.so`, built as `librkdms.so`).
+pub const MODEL_IDENTIFIER: &str = "rkdms";
+/// Model name shown by masters.
+pub const MODEL_NAME: &str = "rkdms double pendulum";
+/// Bump when the meaning of a variable changes; it enters the GUID.
+pub const INTERFACE_VERSION: u32 = 1;
+/// Default scene: a path relative to the FMU's resources directory.
+pub const DEFAULT_SCENE: &str = "double_pendulum.json";
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Type {
+    Real,
+    Integer,
+    String,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Causality {
+    Parameter,
+    Input,
+    Output,
+}
+
+/// What a variable stands for in the instance.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Slot {
+    /// Index into the real-parameter array (order of [`REAL_PARAMS`]).
+    RealParam(usize),
+    MeshLevel,
+    Scene,
+    /// 0..3: pivot A xyz, 3..6: force at D xyz.
+    Input(usize),
+    Out(Out),
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Out {
+    PosA(usize),
+    PosB(usize),
+    PosC(usize),
+    PosD(usize),
+    VelD(usize),
+    ReactionA(usize),
+    Kinetic,
+    Strain,
+    GravityPotential,
+    Total,
+    ConstraintViolation,
+    NewtonIterations,
+    Steps,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Start {
+    None,
+    Real(f64),
+    Integer(i32),
+    String(&'static str),
+}
+
+#[derive(Clone, Copy, Debug)]
+pub struct Variable {
+    pub name: &'static str,
+    pub ty: Type,
+    pub causality: Causality,
+    pub slot: Slot,
+    pub start: Start,
+    pub unit: Option<&'static str>,
+    pub description: &'static str,
+}
+
+impl Variable {
+    /// FMI 2 variability: parameters fixed, real outputs/inputs continuous, integer outputs discrete.
+    pub fn variability(&self) -> &'static str {
+        match (self.causality, self.ty) {
+            (Causality::Parameter, _) => "fixed",
+            (_, Type::Real) => "continuous",
+            _ => "discrete",
+        }
+    }
+    /// FMI 2 `initial`: exact for parameters, none for inputs (not allowed), calculated for outputs.
+    pub fn initial(&self) -> Option<&'static str> {
+        match self.causality {
+            Causality::Parameter => Some("exact"),
+            Causality::Input => None,
+            Causality::Output => Some("calculated"),
+        }
+    }
+}
+
+/// The real parameters in the order of [`Slot::RealParam`]: (name, key in `Overrides`).
+pub const REAL_PARAMS: [&str; 9] = [
+    "young",
+    "poisson",
+    "density",
+    "radius",
+    "thickness",
+    "gravity",
+    "rho_inf",
+    "max_step",
+    "tolerance",
+];
+
+const fn p(
+    name: &'static str,
+    i: usize,
+    start: f64,
+    unit: Option<&'static str>,
+    d: &'static str,
+) -> Variable {
+    Variable {
+        name,
+        ty: Type::Real,
+        causality: Causality::Parameter,
+        slot: Slot::RealParam(i),
+        start: Start::Real(start),
+        unit,
+        description: d,
+    }
+}
+const fn inp(name: &'static str, i: usize, unit: &'static str, d: &'static str) -> Variable {
+    Variable {
+        name,
+        ty: Type::Real,
+        causality: Causality::Input,
+        slot: Slot::Input(i),
+        start: Start::Real(0.0),
+        unit: Some(unit),
+        description: d,
+    }
+}
+const fn out(name: &'static str, o: Out, unit: &'static str, d: &'static str) -> Variable {
+    Variable {
+        name,
+        ty: Type::Real,
+        causality: Causality::Output,
+        slot: Slot::Out(o),
+        start: Start::None,
+        unit: Some(unit),
+        description: d,
+    }
+}
+const fn iout(name: &'static str, o: Out, d: &'static str) -> Variable {
+    Variable {
+        name,
+        ty: Type::Integer,
+        causality: Causality::Output,
+        slot: Slot::Out(o),
+        start: Start::None,
+        unit: None,
+        description: d,
+    }
+}
+
+/// All variables; the value reference of `VARIABLES[i]` is `i`.
+pub const VARIABLES: &[Variable] = &[
+    p("young", 0, 6.825e7, Some("Pa"), "Young's modulus E"),
+    p("poisson", 1, 0.3, None, "Poisson's ratio nu, in (-1, 0.5)"),
+    p("density", 2, 7810.0, Some("kg/m3"), "mass density rho"),
+    p("radius", 3, 0.5, Some("m"), "radius R of each octant shell"),
+    p("thickness", 4, 0.01, Some("m"), "shell thickness h"),
+    p(
+        "gravity",
+        5,
+        9.81,
+        Some("m/s2"),
+        "gravitational acceleration g (along -z)",
+    ),
+    p(
+        "rho_inf",
+        6,
+        0.9,
+        None,
+        "generalized-alpha spectral radius at infinity, in [0, 1]",
+    ),
+    p("max_step", 7, 1e-3, Some("s"), "maximum internal time step"),
+    p(
+        "tolerance",
+        8,
+        1e-8,
+        None,
+        "Newton tolerance (relative and absolute weights)",
+    ),
+    Variable {
+        name: "mesh_level",
+        ty: Type::Integer,
+        causality: Causality::Parameter,
+        slot: Slot::MeshLevel,
+        start: Start::Integer(2),
+        unit: None,
+        description: "mesh refinement level of each shell, 1..=8",
+    },
+    Variable {
+        name: "scene",
+        ty: Type::String,
+        causality: Causality::Parameter,
+        slot: Slot::Scene,
+        start: Start::String(DEFAULT_SCENE),
+        unit: None,
+        description: "scene file (JSON): absolute path, file: URI, or path relative to the FMU resources",
+    },
+    inp(
+        "pivot.x",
+        0,
+        "m",
+        "prescribed position of the ground pivot A, x",
+    ),
+    inp(
+        "pivot.y",
+        1,
+        "m",
+        "prescribed position of the ground pivot A, y",
+    ),
+    inp(
+        "pivot.z",
+        2,
+        "m",
+        "prescribed position of the ground pivot A, z",
+    ),
+    inp("force_D.x", 3, "N", "external force at D, x"),
+    inp("force_D.y", 4, "N", "external force at D, y"),
+    inp("force_D.z", 5, "N", "external force at D, z"),
+    out("A.x", Out::PosA(0), "m", "position of A, x"),
+    out("A.y", Out::PosA(1), "m", "position of A, y"),
+    out("A.z", Out::PosA(2), "m", "position of A, z"),
+    out("B.x", Out::PosB(0), "m", "position of B, x"),
+    out("B.y", Out::PosB(1), "m", "position of B, y"),
+    out("B.z", Out::PosB(2), "m", "position of B, z"),
+    out("C.x", Out::PosC(0), "m", "position of C, x"),
+    out("C.y", Out::PosC(1), "m", "position of C, y"),
+    out("C.z", Out::PosC(2), "m", "position of C, z"),
+    out("D.x", Out::PosD(0), "m", "position of D, x"),
+    out("D.y", Out::PosD(1), "m", "position of D, y"),
+    out("D.z", Out::PosD(2), "m", "position of D, z"),
+    out("v_D.x", Out::VelD(0), "m/s", "velocity of D, x"),
+    out("v_D.y", Out::VelD(1), "m/s", "velocity of D, y"),
+    out("v_D.z", Out::VelD(2), "m/s", "velocity of D, z"),
+    out(
+        "reaction_A.x",
+        Out::ReactionA(0),
+        "N",
+        "force of the pivot on the pendulum at A, x",
+    ),
+    out(
+        "reaction_A.y",
+        Out::ReactionA(1),
+        "N",
+        "force of the pivot on the pendulum at A, y",
+    ),
+    out(
+        "reaction_A.z",
+        Out::ReactionA(2),
+        "N",
+        "force of the pivot on the pendulum at A, z",
+    ),
+    out("T", Out::Kinetic, "J", "kinetic energy"),
+    out(
+        "U",
+        Out::GravityPotential,
+        "J",
+        "gravitational potential energy",
+    ),
+    out("V", Out::Strain, "J", "deformation (strain) energy"),
+    out("E_total", Out::Total, "J", "total energy T + U + V"),
+    out(
+        "constraint_violation",
+        Out::ConstraintViolation,
+        "m",
+        "max joint constraint residual",
+    ),
+    iout(
+        "newton_iterations",
+        Out::NewtonIterations,
+        "Newton iterations of the last doStep",
+    ),
+    iout(
+        "steps",
+        Out::Steps,
+        "internal time steps of the last doStep",
+    ),
+];
+
+/// Hidden value reference (Integer) of the forced-panic test hook: honoured only when the
+/// environment variable [`TEST_PANIC_ENV`] is `1` at instantiation; not in the model description.
+/// Value 1: the next `fmi2DoStep` panics; value 2: this `fmi2SetInteger` panics.
+pub const TEST_PANIC_VR: u32 = 1_000_000;
+pub const TEST_PANIC_ENV: &str = "RKDMS_FMU_TEST_PANIC";
+
+/// Looks up a value reference of the given type.
+pub fn lookup(vr: u32, ty: Type) -> Option<&'static Variable> {
+    VARIABLES.get(vr as usize).filter(|v| v.ty == ty)
+}
+
+/// Units used by the table (for `<UnitDefinitions>`): name and SI base exponents
+/// (kg, m, s).
+pub const UNITS: &[(&str, i32, i32, i32)] = &[
+    ("Pa", 1, -1, -2),
+    ("kg/m3", 1, -3, 0),
+    ("m", 0, 1, 0),
+    ("m/s2", 0, 1, -2),
+    ("s", 0, 0, 1),
+    ("N", 1, 1, -2),
+    ("m/s", 0, 1, -1),
+    ("J", 1, 2, -2),
+];
+
+fn fnv1a(seed: u64, bytes: &[u8]) -> u64 {
+    let mut h = seed;
+    for b in bytes {
+        h ^= *b as u64;
+        h = h.wrapping_mul(0x100000001b3);
+    }
+    h
+}
+
+/// The GUID: a hash of the identifier, interface version and every variable's declaration,
+/// formatted as `{8-4-4-4-12}`. Any change in the table changes it.
+pub fn guid() -> String {
+    let mut text = format!("{MODEL_IDENTIFIER}/{INTERFACE_VERSION}");
+    for (i, v) in VARIABLES.iter().enumerate() {
+        text.push_str(&format!(
+            "|{i}:{}:{:?}:{:?}:{:?}:{:?}",
+            v.name, v.ty, v.causality, v.slot, v.start
+        ));
+    }
+    let a = fnv1a(0xcbf29ce484222325, text.as_bytes());
+    let b = fnv1a(0x84222325cbf29ce4, text.as_bytes());
+    let h = format!("{a:016x}{b:016x}");
+    format!(
+        "{{{}-{}-{}-{}-{}}}",
+        &h[0..8],
+        &h[8..12],
+        &h[12..16],
+        &h[16..20],
+        &h[20..32]
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn table_is_consistent() {
+        let mut names = std::collections::HashSet::new();
+        for v in VARIABLES {
+            assert!(names.insert(v.name), "duplicate name {}", v.name);
+            match v.causality {
+                Causality::Output => assert_eq!(v.start, Start::None, "{}", v.name),
+                _ => assert_ne!(v.start, Start::None, "{}", v.name),
+            }
+            if let Some(u) = v.unit {
+                assert!(UNITS.iter().any(|x| x.0 == u), "unit {u} undefined");
+            }
+            if let Slot::RealParam(i) = v.slot {
+                assert_eq!(REAL_PARAMS[i], v.name);
+            }
+        }
+        assert!(lookup(TEST_PANIC_VR, Type::Integer).is_none());
+        let g = guid();
+        assert_eq!(g.len(), 38);
+        assert_eq!(g, guid());
+    }
+}
+
+/// Range check of a parameter value before it is stored; the message names the variable.
+/// (The model validates again when it is built.)
+pub fn check_real(var: &Variable, v: f64) -> Result<(), String> {
+    let name = var.name;
+    if !v.is_finite() {
+        return Err(format!("variable {name}: value {v} is not finite"));
+    }
+    let ok = match var.slot {
+        Slot::RealParam(i) => match REAL_PARAMS[i] {
+            "poisson" => v > -1.0 && v < 0.5,
+            "gravity" => v >= 0.0,
+            "rho_inf" => (0.0..=1.0).contains(&v),
+            "tolerance" => v > 0.0 && v < 1.0,
+            _ => v > 0.0,
+        },
+        _ => true,
+    };
+    if ok {
+        Ok(())
+    } else {
+        let range = match var.slot {
+            Slot::RealParam(i) => match REAL_PARAMS[i] {
+                "poisson" => "(-1, 0.5)",
+                "gravity" => "[0, inf)",
+                "rho_inf" => "[0, 1]",
+                "tolerance" => "(0, 1)",
+                _ => "(0, inf)",
+            },
+            _ => "",
+        };
+        Err(format!(
+            "variable {name}: value {v} is out of range {range}"
+        ))
+    }
+}
+
+/// Mesh levels accepted by `mesh_level`.
+pub const MESH_LEVELS: std::ops::RangeInclusive<i32> = 1..=8;
