@@ -38,7 +38,10 @@ fn fmi_headers() -> Option<PathBuf> {
 }
 
 fn have(tool: &str) -> bool {
-    Command::new(tool).arg("--version").output().is_ok_and(|o| o.status.success())
+    Command::new(tool)
+        .arg("--version")
+        .output()
+        .is_ok_and(|o| o.status.success())
 }
 
 /// `#define`s for the GUID and every value reference, from the Rust table.
@@ -48,7 +51,13 @@ fn vrs_header() -> String {
         let name: String = v
             .name
             .chars()
-            .map(|c| if c.is_ascii_alphanumeric() { c.to_ascii_uppercase() } else { '_' })
+            .map(|c| {
+                if c.is_ascii_alphanumeric() {
+                    c.to_ascii_uppercase()
+                } else {
+                    '_'
+                }
+            })
             .collect();
         s.push_str(&format!("#define VR_{name} {i}u\n"));
     }
@@ -69,7 +78,9 @@ fn run(cmd: &mut Command, what: &str) -> String {
 #[test]
 fn c_and_cpp_masters_compile_run_and_pass_memcheck() {
     let Some(headers) = fmi_headers() else {
-        return missing("official FMI 2 headers not found (run scripts/test.sh or set FMI2_HEADERS)");
+        return missing(
+            "official FMI 2 headers not found (run scripts/test.sh or set FMI2_HEADERS)",
+        );
     };
     if !have("gcc") || !have("g++") {
         return missing("gcc/g++ not installed");
@@ -81,14 +92,26 @@ fn c_and_cpp_masters_compile_run_and_pass_memcheck() {
     let tmp = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("fmi_c");
     let res = tmp.join("res dir%");
     std::fs::create_dir_all(&res).unwrap();
-    std::fs::copy(root().join("fmu/resources/double_pendulum.json"), res.join("double_pendulum.json")).unwrap();
+    std::fs::copy(
+        root().join("fmu/resources/double_pendulum.json"),
+        res.join("double_pendulum.json"),
+    )
+    .unwrap();
     std::fs::write(tmp.join("rkdms_vrs.h"), vrs_header()).unwrap();
     let uri = format!(
         "file://{}",
-        res.display().to_string().replace('%', "%25").replace(' ', "%20")
+        res.display()
+            .to_string()
+            .replace('%', "%25")
+            .replace(' ', "%20")
     );
     let inc = |c: &mut Command| {
-        c.arg("-I").arg(root().join("include")).arg("-I").arg(&headers).arg("-I").arg(&tmp);
+        c.arg("-I")
+            .arg(root().join("include"))
+            .arg("-I")
+            .arg(&headers)
+            .arg("-I")
+            .arg(&tmp);
     };
     let c_bin = tmp.join("master");
     let mut gcc = Command::new("gcc");
@@ -105,22 +128,37 @@ fn c_and_cpp_masters_compile_run_and_pass_memcheck() {
     let mut gpp = Command::new("g++");
     gpp.args(["-std=c++11", "-Wall", "-Wextra", "-Werror", "-g"]);
     inc(&mut gpp);
-    gpp.arg(root().join("tests/c/master_dl.cpp")).arg("-o").arg(&cpp_bin).arg("-ldl");
+    gpp.arg(root().join("tests/c/master_dl.cpp"))
+        .arg("-o")
+        .arg(&cpp_bin)
+        .arg("-ldl");
     run(&mut gpp, "g++ master_dl.cpp");
 
     let out_c = run(Command::new(&c_bin).arg(&uri), "C master");
     assert!(out_c.contains("OK: 0 failures"), "{out_c}");
-    assert!(out_c.contains("Wrong GUID"), "wrong GUID not logged:\n{out_c}");
+    assert!(
+        out_c.contains("Wrong GUID"),
+        "wrong GUID not logged:\n{out_c}"
+    );
     let out_cpp = run(Command::new(&cpp_bin).arg(&lib).arg(&uri), "C++ master");
     assert!(out_cpp.contains("OK: 0 failures"), "{out_cpp}");
 
     if !have("valgrind") {
         return missing("valgrind not installed: memcheck not run");
     }
-    for (bin, args) in [(&c_bin, vec![uri.clone()]), (&cpp_bin, vec![lib.display().to_string(), uri.clone()])] {
+    for (bin, args) in [
+        (&c_bin, vec![uri.clone()]),
+        (&cpp_bin, vec![lib.display().to_string(), uri.clone()]),
+    ] {
         let text = run(
             Command::new("valgrind")
-                .args(["--tool=memcheck", "--error-exitcode=99", "--leak-check=full", "--errors-for-leak-kinds=definite", "-q"])
+                .args([
+                    "--tool=memcheck",
+                    "--error-exitcode=99",
+                    "--leak-check=full",
+                    "--errors-for-leak-kinds=definite",
+                    "-q",
+                ])
                 .arg(bin)
                 .args(&args),
             "valgrind",
