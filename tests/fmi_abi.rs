@@ -93,13 +93,9 @@ fn fmu_equals_direct_model_bitwise_and_tolerates_jitter() {
         assert_eq!(g.do_step(t, t1 - t), fmi2OK);
         m2.advance(0.1).unwrap();
     }
-    let (_, y) = g.get_real(&[vr("D.z")]);
-    assert!(
-        (y[0] - m2.outputs().pos_d[2]).abs() < 1e-12,
-        "{} vs {}",
-        y[0],
-        m2.outputs().pos_d[2]
-    );
+    let (_, y) = g.get_real(&[vr("D.z"), vr("reaction_A.z")]);
+    // Jittered h snaps to the same 1 ms internal steps: bit-identical to exact 0.1 s steps.
+    assert_eq!(y, [m2.outputs().pos_d[2], m2.outputs().reaction_a[2]]);
     let mut steps = 0;
     assert_eq!(fmi2GetInteger(g.c, &vr("steps"), 1, &mut steps), fmi2OK);
     assert_eq!(steps, 100, "0.1 s at max_step 1 ms is 100 internal steps");

@@ -396,8 +396,15 @@ impl CoSimModel for RigidDoublePendulum {
             )));
         }
         let saved = self.s.clone();
-        let n = substeps(h, self.s.params.max_step);
-        let dt = h / n as f64;
+        let max_step = self.s.params.max_step;
+        let n = substeps(h, max_step);
+        // Snap to max_step when h is a multiple of it up to last-bit jitter, so that masters
+        // that compute communication points differently run the identical internal steps.
+        let dt = if (h / n as f64 - max_step).abs() <= 1e-9 * max_step {
+            max_step
+        } else {
+            h / n as f64
+        };
         let t0 = self.s.t;
         let mut stats = AdvanceStats {
             steps: 0,
