@@ -88,14 +88,14 @@ enum Bench {
         #[arg(long, default_value_t = 0.01)]
         h: f64,
         /// Number of communication steps.
-        #[arg(long, default_value_t = 2000)]
+        #[arg(long, default_value_t = 50)]
         steps: usize,
         /// Repetitions (the best time is reported).
-        #[arg(long, default_value_t = 5)]
+        #[arg(long, default_value_t = 3)]
         reps: usize,
-        /// Repository root holding fmu/resources (default: the current directory).
-        #[arg(long, default_value = ".")]
-        root: PathBuf,
+        /// Scene behind the FMU (default: the shell double pendulum).
+        #[arg(long, default_value = "scenes/double_pendulum.json")]
+        scene: PathBuf,
     },
     /// Cost of basis evaluation per quadrature point and per element.
     Basis {
@@ -157,9 +157,9 @@ fn main() -> ExitCode {
                     h,
                     steps,
                     reps,
-                    root,
+                    scene,
                 },
-        } => bench_fmu(h, steps, reps, &root),
+        } => bench_fmu(h, steps, reps, &scene),
         Command::Fmu { out, library, root } => write_fmu(out, library, &root),
         Command::Paper {
             case,
@@ -362,20 +362,30 @@ fn write_fmu(
     };
     let out = out.unwrap_or_else(|| root.join("target/fmu/rkdms.fmu"));
     let entries = write_fmu(&inputs, &out)?;
-    println!("wrote {} ({} from {})", out.display(), entries.join(", "), inputs.library.display());
+    println!(
+        "wrote {} ({} from {})",
+        out.display(),
+        entries.join(", "),
+        inputs.library.display()
+    );
     Ok(())
 }
 
-fn bench_fmu(h: f64, steps: usize, reps: usize, root: &std::path::Path) -> rkdms::Result<()> {
+fn bench_fmu(h: f64, steps: usize, reps: usize, scene: &std::path::Path) -> rkdms::Result<()> {
     use rkdms::fmi::host::Host;
     use rkdms::fmi::model::{Overrides, build_model};
-    use rkdms::fmi::variables::{Causality, DEFAULT_SCENE, Type, VARIABLES, guid};
+    use rkdms::fmi::variables::{Causality, Type, VARIABLES, guid};
     use std::time::Instant;
-    let res = std::fs::canonicalize(root.join("fmu/resources")).map_err(|e| rkdms::Error::Io {
-        path: root.join("fmu/resources").display().to_string(),
+    let scene = std::fs::canonicalize(scene).map_err(|e| rkdms::Error::Io {
+        path: scene.display().to_string(),
         msg: e.to_string(),
     })?;
+    let res = scene
+        .parent()
+        .unwrap_or(std::path::Path::new("/"))
+        .to_path_buf();
     let uri = format!("file://{}", res.display());
+    let scene_vr = VARIABLES.iter().position(|v| v.name == "scene").unwrap() as u32;
     let outs: Vec<u32> = (0..VARIABLES.len() as u32)
         .filter(|&i| {
             let v = &VARIABLES[i as usize];
@@ -384,9 +394,10 @@ fn bench_fmu(h: f64, steps: usize, reps: usize, root: &std::path::Path) -> rkdms
         .collect();
     let (mut best_direct, mut best_fmu) = (f64::INFINITY, f64::INFINITY);
     let (mut last_direct, mut last_fmu) = (Vec::new(), Vec::new());
+    // Alternating repetitions; the model build is outside the timed loops.
     for _ in 0..reps {
+        let mut m = build_model(&scene, &Overrides::default())?;
         let t0 = Instant::now();
-        let mut m = build_model(&res.join(DEFAULT_SCENE), &Overrides::default())?;
         for _ in 0..steps {
             m.advance(h)?;
             std::hint::black_box(m.outputs());
@@ -395,21 +406,33 @@ fn bench_fmu(h: f64, steps: usize, reps: usize, root: &std::path::Path) -> rkdms
         let o = m.outputs();
         last_direct = vec![o.pos_d[0], o.pos_d[1], o.pos_d[2], o.total];
 
-        let t0 = Instant::now();
         let mut f = Host::new("bench", &guid(), &uri, false)
             .ok_or_else(|| rkdms::Error::Input("fmi2Instantiate returned NULL".into()))?;
+        f.set_string(scene_vr, &scene.display().to_string());
         if f.initialize(0.0, None) != 0 {
-            return Err(rkdms::Error::Input(format!("initialization failed: {}", f.log_text())));
+            return Err(rkdms::Error::Input(format!(
+                "initialization failed: {}",
+                f.log_text()
+            )));
         }
         let mut vals = Vec::new();
+        let t0 = Instant::now();
         for i in 0..steps {
             if f.do_step(i as f64 * h, h) != 0 {
-                return Err(rkdms::Error::Input(format!("fmi2DoStep failed: {}", f.log_text())));
+                return Err(rkdms::Error::Input(format!(
+                    "fmi2DoStep failed: {}",
+                    f.log_text()
+                )));
             }
             vals = std::hint::black_box(f.get_real(&outs).1);
         }
         best_fmu = best_fmu.min(t0.elapsed().as_secs_f64());
-        let pick = |name: &str| vals[outs.iter().position(|&i| VARIABLES[i as usize].name == name).unwrap()];
+        let pick = |name: &str| {
+            vals[outs
+                .iter()
+                .position(|&i| VARIABLES[i as usize].name == name)
+                .unwrap()]
+        };
         last_fmu = vec![pick("D.x"), pick("D.y"), pick("D.z"), pick("E_total")];
     }
     let diff = last_direct
@@ -418,7 +441,8 @@ fn bench_fmu(h: f64, steps: usize, reps: usize, root: &std::path::Path) -> rkdms
         .map(|(a, b)| (a - b).abs())
         .fold(0.0, f64::max);
     println!(
-        "bench fmu: {steps} steps of h = {h} s (plumbing model), best of {reps}\n  direct advance+outputs: {:.3} ms ({:.2} us/step)\n  fmi2DoStep+fmi2GetReal({} outputs): {:.3} ms ({:.2} us/step)\n  overhead: {:+.2} %\n  max |direct - FMU| of D and E_total at the end: {diff:e}",
+        "bench fmu: {} with {steps} steps of h = {h} s, best of {reps} (model build not timed)\n  direct advance+outputs: {:.3} ms ({:.2} us/step)\n  fmi2DoStep+fmi2GetReal({} outputs): {:.3} ms ({:.2} us/step)\n  overhead: {:+.2} %\n  max |direct - FMU| of D and E_total at the end: {diff:e}",
+        scene.display(),
         best_direct * 1e3,
         best_direct * 1e6 / steps as f64,
         outs.len(),

@@ -23,8 +23,11 @@ fn vr(name: &str) -> u32 {
         .position(|v| v.name == name)
         .unwrap_or_else(|| panic!("{name}")) as u32
 }
+/// An instance of the rigid plumbing model (fast; the shell model has its own tests).
 fn host() -> Host {
-    Host::new("t", &guid(), &uri(), false).expect("instantiate")
+    let mut h = Host::new("t", &guid(), &uri(), false).expect("instantiate");
+    assert_eq!(h.set_string(vr("scene"), variables::PLUMBING_SCENE), fmi2OK);
+    h
 }
 fn outs() -> Vec<u32> {
     [
@@ -52,7 +55,7 @@ fn fmu_equals_direct_model_bitwise_and_tolerates_jitter() {
     let mut f = host();
     assert_eq!(f.initialize(0.0, Some(1.0)), fmi2OK);
     let mut m = build_model(
-        &res_dir().join("double_pendulum.json"),
+        &res_dir().join(variables::PLUMBING_SCENE),
         &Overrides::default(),
     )
     .unwrap();
@@ -84,7 +87,7 @@ fn fmu_equals_direct_model_bitwise_and_tolerates_jitter() {
     let mut g = host();
     g.initialize(0.0, None);
     let mut m2 = build_model(
-        &res_dir().join("double_pendulum.json"),
+        &res_dir().join(variables::PLUMBING_SCENE),
         &Overrides::default(),
     )
     .unwrap();
@@ -183,7 +186,7 @@ fn misuse_returns_error_and_logs_why() {
             f.log_text()
         );
     }
-    for level in [0, -3, 9, 1_000_000] {
+    for level in [0, -3, 17, 1_000_000] {
         assert_eq!(f.set_integer(&[vr("mesh_level")], &[level]), fmi2Error);
     }
     assert!(f.log_text().contains("variable mesh_level"));
@@ -241,10 +244,31 @@ fn misuse_returns_error_and_logs_why() {
     assert_eq!(fmi2Reset(f.c), fmi2OK);
     assert_eq!(f.set_real(&[vr("young")], &[1e9]), fmi2OK);
     assert_eq!(fmi2Reset(f.c), fmi2OK);
+    assert_eq!(f.set_string(vr("scene"), variables::PLUMBING_SCENE), fmi2OK);
     assert_eq!(f.initialize(0.0, None), fmi2OK);
     assert_eq!(f.get_real(&[vr("young")]).1[0], 6.825e7);
     // Wrong GUID, wrong type, empty name.
     assert!(Host::new("t", "{wrong}", &uri(), false).is_none());
+    let text = {
+        let m = rkdms::fmi::host::Messages::default();
+        let cb = rkdms::fmi::host::callbacks(&m);
+        let c = fmi2Instantiate(
+            c"x".as_ptr(),
+            fmi2CoSimulation,
+            c"{wrong}".as_ptr(),
+            std::ptr::null(),
+            &cb,
+            0,
+            0,
+        );
+        assert!(c.is_null());
+        m.into_inner()
+            .unwrap()
+            .into_iter()
+            .map(|x| x.2)
+            .collect::<String>()
+    };
+    assert!(text.contains("Wrong GUID"), "{text}");
     assert!(Host::new("", &guid(), &uri(), false).is_none());
 }
 
@@ -280,7 +304,10 @@ fn scene_files_and_resource_uris_fail_with_their_names() {
         let mut g = Host::new("t", &guid(), u, false).unwrap();
         g.set_string(
             vr("scene"),
-            &res_dir().join("double_pendulum.json").display().to_string(),
+            &res_dir()
+                .join(variables::PLUMBING_SCENE)
+                .display()
+                .to_string(),
         );
         assert_eq!(
             g.initialize(0.0, None),
@@ -292,7 +319,7 @@ fn scene_files_and_resource_uris_fail_with_their_names() {
     let spaced = tmp.join("a b");
     std::fs::create_dir_all(&spaced).unwrap();
     std::fs::copy(
-        res_dir().join("double_pendulum.json"),
+        res_dir().join(variables::PLUMBING_SCENE),
         spaced.join("double_pendulum.json"),
     )
     .unwrap();
@@ -354,9 +381,11 @@ fn panic_guard_child() {
     );
     assert_eq!(f.do_step(0.0, 0.1), fmi2Error, "error state after a panic");
     assert_eq!(fmi2Reset(f.c), fmi2OK);
+    assert_eq!(f.set_string(vr("scene"), variables::PLUMBING_SCENE), fmi2OK);
     assert_eq!(f.initialize(0.0, None), fmi2OK);
     assert_eq!(f.set_integer(&[variables::TEST_PANIC_VR], &[2]), fmi2Error);
     assert_eq!(fmi2Reset(f.c), fmi2OK);
+    assert_eq!(f.set_string(vr("scene"), variables::PLUMBING_SCENE), fmi2OK);
     assert_eq!(f.initialize(0.0, None), fmi2OK);
     assert_eq!(f.do_step(0.0, 0.1), fmi2OK);
     println!("CHILD OK");

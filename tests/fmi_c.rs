@@ -93,8 +93,8 @@ fn c_and_cpp_masters_compile_run_and_pass_memcheck() {
     let res = tmp.join("res dir%");
     std::fs::create_dir_all(&res).unwrap();
     std::fs::copy(
-        root().join("fmu/resources/double_pendulum.json"),
-        res.join("double_pendulum.json"),
+        root().join("fmu/resources/plumbing_pendulum.json"),
+        res.join("plumbing_pendulum.json"),
     )
     .unwrap();
     std::fs::write(tmp.join("rkdms_vrs.h"), vrs_header()).unwrap();

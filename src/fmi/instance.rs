@@ -41,6 +41,9 @@ pub struct Values {
     pub mesh_level: i32,
     pub scene: String,
     pub inputs: [f64; 6],
+    /// Which parameters the master set: only those override the scene's values.
+    pub set_reals: [bool; 9],
+    pub set_mesh_level: bool,
 }
 
 impl Default for Values {
@@ -50,6 +53,8 @@ impl Default for Values {
             mesh_level: 0,
             scene: String::new(),
             inputs: [0.0; 6],
+            set_reals: [false; 9],
+            set_mesh_level: false,
         };
         for var in VARIABLES {
             match (var.slot, var.start) {
@@ -66,7 +71,10 @@ impl Default for Values {
 
 impl Values {
     fn overrides(&self) -> Overrides {
-        let r = |name: &str| Some(self.reals[REAL_PARAMS.iter().position(|n| *n == name).unwrap()]);
+        let r = |name: &str| {
+            let i = REAL_PARAMS.iter().position(|n| *n == name).unwrap();
+            self.set_reals[i].then_some(self.reals[i])
+        };
         Overrides {
             young: r("young"),
             poisson: r("poisson"),
@@ -77,7 +85,7 @@ impl Values {
             rho_inf: r("rho_inf"),
             max_step: r("max_step"),
             tolerance: r("tolerance"),
-            mesh_level: Some(self.mesh_level as usize),
+            mesh_level: self.set_mesh_level.then_some(self.mesh_level as usize),
         }
     }
 }
@@ -100,6 +108,7 @@ pub struct FmiSaved {
     pub terminated: bool,
     pub last_successful_time: f64,
     pub built: Option<BuildConfig>,
+    pub applied: [f64; 6],
 }
 
 /// An FMU state as handed to the master (`fmi2FMUstate` points to one).
@@ -122,6 +131,9 @@ pub struct Instance {
     stop_time: Option<f64>,
     model: Option<Box<dyn CoSimModel>>,
     built: Option<BuildConfig>,
+    /// The inputs the model holds. Inputs are passed on only when they change, so that an
+    /// untouched input leaves the scene's own pivot exactly as it is.
+    applied: [f64; 6],
     outputs: Outputs,
     pub terminated: bool,
     pub last_successful_time: f64,
@@ -179,6 +191,7 @@ impl Instance {
             stop_time: None,
             model: None,
             built: None,
+            applied: Values::default().inputs,
             outputs: Outputs::default(),
             terminated: false,
             last_successful_time: 0.0,
@@ -201,6 +214,7 @@ impl Instance {
         self.stop_time = None;
         self.model = None;
         self.built = None;
+        self.applied = self.values.inputs;
         self.outputs = Outputs::default();
         self.terminated = false;
         self.last_successful_time = 0.0;
@@ -273,15 +287,21 @@ impl Instance {
         self.outputs = m.outputs();
         self.model = Some(m);
         self.built = Some(cfg);
+        self.applied = Values::default().inputs;
         self.apply_inputs();
         Ok(())
     }
 
     fn apply_inputs(&mut self) {
         if let Some(m) = self.model.as_mut() {
-            let i = self.values.inputs;
-            m.set_pivot_position([i[0], i[1], i[2]]);
-            m.set_force_d([i[3], i[4], i[5]]);
+            let (i, a) = (self.values.inputs, self.applied);
+            if i[..3] != a[..3] {
+                m.set_pivot_position([i[0], i[1], i[2]]);
+            }
+            if i[3..] != a[3..] {
+                m.set_force_d([i[3], i[4], i[5]]);
+            }
+            self.applied = i;
         }
     }
 
@@ -318,7 +338,10 @@ impl Instance {
         }
         for (slot, x) in todo {
             match slot {
-                Slot::RealParam(i) => self.values.reals[i] = x,
+                Slot::RealParam(i) => {
+                    self.values.reals[i] = x;
+                    self.values.set_reals[i] = true;
+                }
                 Slot::Input(i) => self.values.inputs[i] = x,
                 _ => unreachable!("only real parameters and inputs pass check_settable"),
             }
@@ -349,6 +372,7 @@ impl Instance {
         }
         for x in todo {
             self.values.mesh_level = x;
+            self.values.set_mesh_level = true;
         }
         Ok(fmi2OK)
     }
@@ -505,6 +529,7 @@ impl Instance {
                 terminated: self.terminated,
                 last_successful_time: self.last_successful_time,
                 built: self.built.clone(),
+                applied: self.applied,
             },
             model,
         })
@@ -555,6 +580,7 @@ impl Instance {
         self.values = f.values.clone();
         self.terminated = f.terminated;
         self.last_successful_time = f.last_successful_time;
+        self.applied = f.applied;
         Ok(fmi2OK)
     }
 }

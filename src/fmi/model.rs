@@ -86,11 +86,96 @@ pub fn decode_state<S: for<'de> Deserialize<'de>>(b: &[u8]) -> Result<S> {
 
 /// The one place that chooses the model behind the FMU.
 ///
-/// Today: the rigid plumbing double pendulum of [`super::test_model`] (the shell `Simulation` of
-/// the dynamics branch is not merged yet). To switch, replace the body with
-/// `Simulation::from_scene(&scene_with_overrides, base)` wrapped in a small `CoSimModel` impl
-/// (state via [`encode_state`]/[`decode_state`] of `SimState`).
+/// A scene with the key `"plumbing": "rigid-double-pendulum"` selects the rigid plumbing
+/// model of [`super::test_model`] (used by the FMI tests: fast, same interface). Every other
+/// scene is a [`crate::scene::dynamic::DynamicScene`] run by the shell
+/// [`Simulation`](crate::dynamics::simulation::Simulation); its relative paths are resolved
+/// against the scene's directory. Overrides left `None` keep the scene's values.
 pub fn build_model(scene: &Path, overrides: &Overrides) -> Result<Box<dyn CoSimModel>> {
-    let m = super::test_model::RigidDoublePendulum::from_scene_file(scene, overrides)?;
-    Ok(Box::new(m))
+    let text = std::fs::read_to_string(scene).map_err(|e| Error::Io {
+        path: scene.display().to_string(),
+        msg: e.to_string(),
+    })?;
+    let origin = scene.display().to_string();
+    let head: serde_json::Value =
+        serde_json::from_str(&text).map_err(|e| crate::scene::json_error(&origin, &e))?;
+    if head.get("plumbing").and_then(|v| v.as_str()) == Some("rigid-double-pendulum") {
+        let m = super::test_model::RigidDoublePendulum::from_scene_file(scene, overrides)?;
+        return Ok(Box::new(m));
+    }
+    match crate::scene::parse(&text, &origin)? {
+        crate::scene::Scene::Dynamic(mut d) => {
+            d.apply(&crate::scene::dynamic::Overrides {
+                young: overrides.young,
+                poisson: overrides.poisson,
+                density: overrides.density,
+                radius: overrides.radius,
+                thickness: overrides.thickness,
+                gravity: overrides.gravity,
+                rho_inf: overrides.rho_inf,
+                max_step: overrides.max_step,
+                tolerance: overrides.tolerance,
+                mesh_level: overrides.mesh_level,
+            })
+            .map_err(|e| Error::Input(format!("{origin}: {e}")))?;
+            let base = scene.parent().unwrap_or(Path::new("."));
+            let sim = crate::dynamics::simulation::Simulation::from_scene(&d, base)?;
+            Ok(Box::new(ShellPendulum { sim }))
+        }
+        crate::scene::Scene::Static(_) => Err(Error::Input(format!(
+            "{origin}: a static scene cannot run in the FMU (\"analysis\" must be \"dynamic\")"
+        ))),
+    }
+}
+
+/// The shell double pendulum behind the FMU: a thin adapter over `Simulation`.
+pub struct ShellPendulum {
+    pub sim: crate::dynamics::simulation::Simulation,
+}
+
+impl CoSimModel for ShellPendulum {
+    fn time(&self) -> f64 {
+        self.sim.time()
+    }
+    fn num_dofs(&self) -> usize {
+        self.sim.num_dofs()
+    }
+    fn advance(&mut self, h: f64) -> Result<AdvanceStats> {
+        let s = self.sim.advance(h)?;
+        Ok(AdvanceStats {
+            steps: s.steps,
+            newton_iterations: s.newton_iterations,
+        })
+    }
+    fn set_pivot_position(&mut self, p: [f64; 3]) {
+        self.sim.set_pivot_position(p)
+    }
+    fn set_force_d(&mut self, f: [f64; 3]) {
+        self.sim.set_force_d(f)
+    }
+    fn outputs(&self) -> Outputs {
+        let o = self.sim.outputs();
+        Outputs {
+            pos_a: o.pos_a,
+            pos_b: o.pos_b,
+            pos_c: o.pos_c,
+            pos_d: o.pos_d,
+            vel_d: o.vel_d,
+            reaction_a: o.reaction_a,
+            kinetic: o.kinetic,
+            strain: o.strain,
+            gravity_potential: o.gravity_potential,
+            total: o.total,
+            constraint_violation: o.constraint_violation,
+            newton_iterations: o.newton_iterations,
+            steps: o.steps,
+        }
+    }
+    fn state(&self) -> Result<Vec<u8>> {
+        encode_state(&self.sim.state())
+    }
+    fn set_state(&mut self, s: &[u8]) -> Result<()> {
+        let st: crate::dynamics::simulation::SimState = decode_state(s)?;
+        self.sim.set_state(&st)
+    }
 }

@@ -26,7 +26,7 @@ pub fn xml(generation_time: Option<&str>) -> String {
         r#"<fmiModelDescription fmiVersion="2.0" modelName="{}" guid="{}" description="{}" generationTool="rkdms {}" variableNamingConvention="structured" numberOfEventIndicators="0""#,
         esc(variables::MODEL_NAME),
         variables::guid(),
-        "Double pendulum (plumbing model: rigid point masses until the shell simulation lands)",
+        "Double pendulum of two octant Kirchhoff-Love shells (DMS splines, generalized-alpha); scene plumbing_pendulum.json selects a rigid point-mass model",
         env!("CARGO_PKG_VERSION"),
     );
     if let Some(t) = generation_time {

@@ -3,7 +3,7 @@
 //! Deflate only, no Zip64, forward slashes, fixed timestamps (reproducible archives).
 
 use super::model_description;
-use super::variables::{DEFAULT_SCENE, MODEL_IDENTIFIER};
+use super::variables::{DEFAULT_SCENE, MODEL_IDENTIFIER, PLUMBING_SCENE};
 use crate::error::{Error, Result};
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -14,22 +14,20 @@ pub struct PackageInputs {
     pub library: PathBuf,
     /// The default scene stored as `resources/double_pendulum.json`.
     pub scene: PathBuf,
+    /// The plumbing scene stored as `resources/plumbing_pendulum.json`.
+    pub plumbing_scene: PathBuf,
     /// `documentation/index.html`.
     pub documentation: PathBuf,
 }
 
 impl PackageInputs {
     /// The project's defaults relative to the repository root: the shell scene
-    /// `resources/double_pendulum.json` if it exists, else the plumbing scene in `fmu/resources/`.
+    /// `scenes/double_pendulum.json` and the plumbing scene `fmu/resources/plumbing_pendulum.json`.
     pub fn from_repo(root: &Path) -> PackageInputs {
-        let real = root.join("resources").join(DEFAULT_SCENE);
         PackageInputs {
             library: root.join("target/release/librkdms.so"),
-            scene: if real.exists() {
-                real
-            } else {
-                root.join("fmu/resources").join(DEFAULT_SCENE)
-            },
+            scene: root.join("scenes").join(DEFAULT_SCENE),
+            plumbing_scene: root.join("fmu/resources").join(PLUMBING_SCENE),
             documentation: root.join("fmu/documentation/index.html"),
         }
     }

@@ -129,9 +129,9 @@ impl PendulumParams {
                 return bad(name, v, why);
             }
         }
-        if !(1..=8).contains(&self.mesh_level) {
+        if !(1..=16).contains(&self.mesh_level) {
             return Err(Error::Input(format!(
-                "parameter mesh_level = {}: must be in 1..=8",
+                "parameter mesh_level = {}: must be in 1..=16",
                 self.mesh_level
             )));
         }
@@ -214,8 +214,9 @@ impl RigidDoublePendulum {
         Ok(RigidDoublePendulum { s })
     }
 
-    /// Reads a scene file: it must be a JSON object with `"analysis": "dynamic"` (the plumbing
-    /// model takes nothing else from it); errors name the file, line and column.
+    /// Reads a plumbing scene: a JSON object with `"analysis": "dynamic"` and
+    /// `"plumbing": "rigid-double-pendulum"` (nothing else is read); errors name the file,
+    /// line and column.
     pub fn from_scene_file(path: &Path, o: &Overrides) -> Result<Self> {
         let text = std::fs::read_to_string(path).map_err(|e| Error::Io {
             path: path.display().to_string(),

@@ -13,6 +13,8 @@ pub const MODEL_NAME: &str = "rkdms double pendulum";
 pub const INTERFACE_VERSION: u32 = 1;
 /// Default scene: a path relative to the FMU's resources directory.
 pub const DEFAULT_SCENE: &str = "double_pendulum.json";
+/// The rigid plumbing model's scene (in the FMU's resources; used by the FMI tests).
+pub const PLUMBING_SCENE: &str = "plumbing_pendulum.json";
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Type {
@@ -180,7 +182,7 @@ pub const VARIABLES: &[Variable] = &[
         None,
         "generalized-alpha spectral radius at infinity, in [0, 1]",
     ),
-    p("max_step", 7, 1e-3, Some("s"), "maximum internal time step"),
+    p("max_step", 7, 2e-3, Some("s"), "maximum internal time step"),
     p(
         "tolerance",
         8,
@@ -195,7 +197,7 @@ pub const VARIABLES: &[Variable] = &[
         slot: Slot::MeshLevel,
         start: Start::Integer(2),
         unit: None,
-        description: "mesh refinement level of each shell, 1..=8",
+        description: "mesh level n (n x n x 6 triangles per shell), 1..=16",
     },
     Variable {
         name: "scene",
@@ -407,4 +409,4 @@ pub fn check_real(var: &Variable, v: f64) -> Result<(), String> {
 }
 
 /// Mesh levels accepted by `mesh_level`.
-pub const MESH_LEVELS: std::ops::RangeInclusive<i32> = 1..=8;
+pub const MESH_LEVELS: std::ops::RangeInclusive<i32> = 1..=16;

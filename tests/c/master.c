@@ -89,6 +89,9 @@ int main(int argc, char **argv) {
     fmi2Component c = fmi2Instantiate("c-master", fmi2CoSimulation, RKDMS_GUID, argv[1], &cb, fmi2False, fmi2True);
     CHECK(c != NULL, "instantiate");
     if (!c) return 1;
+    fmi2ValueReference scene = VR_SCENE;
+    fmi2String plumbing = "plumbing_pendulum.json";
+    CHECK(fmi2SetString(c, &scene, 1, &plumbing) == fmi2OK, "select the plumbing scene");
     fmi2String all[] = {"logEvents"};
     CHECK(fmi2SetDebugLogging(c, fmi2False, 1, all) == fmi2OK, "debug logging off");
     fmi2ValueReference pv[] = {VR_MAX_STEP, VR_RHO_INF};
@@ -143,7 +146,7 @@ int main(int argc, char **argv) {
     CHECK(fmi2GetRealStatus(c, fmi2LastSuccessfulTime, &tl) == fmi2OK && tl == 1.0, "last successful time");
     fmi2String sv = NULL;
     fmi2ValueReference sc = VR_SCENE;
-    CHECK(fmi2GetString(c, &sc, 1, &sv) == fmi2OK && sv && strcmp(sv, "double_pendulum.json") == 0, "scene string");
+    CHECK(fmi2GetString(c, &sc, 1, &sv) == fmi2OK && sv && strcmp(sv, "plumbing_pendulum.json") == 0, "scene string");
     CHECK(fmi2Terminate(c) == fmi2OK, "terminate");
     CHECK(fmi2DoStep(c, 1.0, 0.1, fmi2True) == fmi2Error, "DoStep after terminate rejected");
     CHECK(fmi2Reset(c) == fmi2OK, "reset");

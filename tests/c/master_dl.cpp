@@ -57,6 +57,7 @@ int main(int argc, char **argv) {
     auto deser = sym<fmi2DeSerializeFMUstateTYPE *>(lib, "fmi2DeSerializeFMUstate");
     auto freeInstance = sym<fmi2FreeInstanceTYPE *>(lib, "fmi2FreeInstance");
     auto terminate = sym<fmi2TerminateTYPE *>(lib, "fmi2Terminate");
+    auto setString = sym<fmi2SetStringTYPE *>(lib, "fmi2SetString");
     if (failures) return 1;
 
     fmi2CallbackFunctions cb = {logger, nullptr, nullptr, nullptr, nullptr};
@@ -67,7 +68,10 @@ int main(int argc, char **argv) {
     const fmi2ValueReference force[] = {VR_FORCE_D_X, VR_FORCE_D_Z};
     const fmi2ValueReference out[] = {VR_D_X, VR_D_Y, VR_D_Z, VR_V_D_Z, VR_REACTION_A_Z, VR_T, VR_U};
     const size_t nout = sizeof out / sizeof out[0];
+    const fmi2ValueReference scene = VR_SCENE;
+    const fmi2String plumbing = "plumbing_pendulum.json";
     for (fmi2Component c : {a, b}) {
+        CHECK(setString(c, &scene, 1, &plumbing) == fmi2OK, "plumbing scene");
         CHECK(setup(c, fmi2False, 0, 0.0, fmi2False, 0) == fmi2OK, "setup");
         CHECK(enter(c) == fmi2OK && exit_(c) == fmi2OK, "init");
     }
