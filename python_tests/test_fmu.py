@@ -20,12 +20,18 @@ from fmpy.fmi2 import FMU2Slave, fmi2True
 from fmpy.validation import validate_fmu
 
 OUTS = ["A.x", "B.x", "B.z", "D.x", "D.y", "D.z", "v_D.z", "reaction_A.z", "T", "U", "E_total"]
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+# Most tests run the rigid plumbing model (fast); the shell pendulum has its own tests below.
+P = {"scene": "plumbing_pendulum.json"}
 
 
-def slave(md, unzipped, name="p", guid=None):
+def slave(md, unzipped, name="p", guid=None, plumbing=True):
     s = FMU2Slave(guid=guid or md.guid, unzipDirectory=unzipped,
                   modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
     s.instantiate()
+    if plumbing:
+        vr = [v.valueReference for v in md.modelVariables if v.name == "scene"]
+        s.setString(vr, [P["scene"]])
     return s
 
 
@@ -72,7 +78,7 @@ def test_exactly_34_exports_and_glibc_floor(unzipped, md):
 def test_step_sizes_agree_and_uneven_last_step(fmu_path):
     # Internal steps are max_step = 1 ms for every communication step below (a jittered h
     # snaps to it), so the runs share one time grid and agree to round-off.
-    runs = {h: simulate_fmu(fmu_path, stop_time=0.5, output_interval=h, timeout=60) for h in (0.1, 0.05, 0.03)}
+    runs = {h: simulate_fmu(fmu_path, stop_time=0.5, output_interval=h, start_values=P, timeout=60) for h in (0.1, 0.05, 0.03)}
     for h, r in runs.items():
         assert r["time"][-1] == pytest.approx(0.5, abs=1e-12), h
     ref = final(runs[0.1])
@@ -85,9 +91,9 @@ def test_step_sizes_agree_and_uneven_last_step(fmu_path):
 
 
 def test_start_values_take_effect(fmu_path):
-    base = simulate_fmu(fmu_path, stop_time=0.3, output_interval=0.1)
+    base = simulate_fmu(fmu_path, stop_time=0.3, output_interval=0.1, start_values=P)
     r = simulate_fmu(fmu_path, stop_time=0.3, output_interval=0.1,
-                     start_values={"radius": 0.4, "max_step": 2e-3, "rho_inf": 0.8, "mesh_level": 1},
+                     start_values={**P, "radius": 0.4, "max_step": 2e-3, "rho_inf": 0.8, "mesh_level": 1},
                      output=OUTS + ["steps"])
     assert r["steps"][-1] == 50
     # Rod length R√2 is preserved by the constraints.
@@ -99,19 +105,20 @@ def test_start_values_take_effect(fmu_path):
 def test_input_signal_moves_the_pivot_and_pushes_d(fmu_path):
     sig = np.array([(0.0, 0.0, 0.0), (0.2, 0.05, 0.0), (0.4, 0.05, 300.0)],
                    dtype=[("time", np.float64), ("pivot.x", np.float64), ("force_D.z", np.float64)])
-    r = simulate_fmu(fmu_path, stop_time=0.4, output_interval=0.05, input=sig, output=["A.x", "D.z", "constraint_violation"])
+    r = simulate_fmu(fmu_path, stop_time=0.4, output_interval=0.05, input=sig, start_values=P,
+                     output=["A.x", "D.z", "constraint_violation"])
     # fmpy interpolates inputs linearly; A reports the pivot used in the last step.
     i = int(np.argmin(np.abs(r["time"] - 0.2)))
     assert r["A.x"][i] == pytest.approx(np.interp(r["time"][i - 1], sig["time"], sig["pivot.x"]), abs=1e-12)
     assert np.max(r["constraint_violation"]) < 1e-9
-    free = simulate_fmu(fmu_path, stop_time=0.4, output_interval=0.05, output=["D.z"])
+    free = simulate_fmu(fmu_path, stop_time=0.4, output_interval=0.05, start_values=P, output=["D.z"])
     assert abs(r["D.z"][-1] - free["D.z"][-1]) > 1e-4
 
 
 def test_energy_is_nearly_conserved(fmu_path, md):
     # Rigid pendulum, ρ∞ = 0.9, 1 ms steps: generalized-α dissipates at O(h²);
     # the drift is measured against m g L (unit test in test_model.rs checks the order).
-    r = simulate_fmu(fmu_path, stop_time=1.0, output_interval=0.01, output=["E_total", "T", "U", "V"])
+    r = simulate_fmu(fmu_path, stop_time=1.0, output_interval=0.01, start_values=P, output=["E_total", "T", "U", "V"])
     m = 7810 * 0.01 * math.pi * 0.25 / 2
     scale = m * 9.81 * 0.5 * math.sqrt(2)
     drift = np.max(np.abs(r["E_total"] - r["E_total"][0])) / scale
@@ -123,7 +130,7 @@ def test_energy_is_nearly_conserved(fmu_path, md):
 
 def test_call_sequence_and_percent_in_log_messages(fmu_path, tmp_path):
     scene = tmp_path / "100%.json"
-    scene.write_text('{"analysis": "dynamic"}')
+    scene.write_text('{"analysis": "dynamic", "plumbing": "rigid-double-pendulum"}')
     calls, messages = [], []
     r = simulate_fmu(fmu_path, stop_time=0.2, output_interval=0.1, debug_logging=True,
                      start_values={"scene": str(scene)},
@@ -241,6 +248,7 @@ def test_forced_panic_returns_error_and_host_survives(md, unzipped):
         import ctypes
         s = FMU2Slave(guid={md.guid!r}, unzipDirectory={str(unzipped)!r}, modelIdentifier="rkdms", instanceName="panic")
         s.instantiate()
+        s.setString([{[v.valueReference for v in md.modelVariables if v.name == "scene"][0]}], ["plumbing_pendulum.json"])
         s.setupExperiment(startTime=0.0); s.enterInitializationMode(); s.exitInitializationMode()
         vr = (ctypes.c_uint * 1)(1000000); val = (ctypes.c_int * 1)(1)
         assert s.dll.fmi2SetInteger(s.component, vr, 1, val) == 0
@@ -255,10 +263,11 @@ def test_forced_panic_returns_error_and_host_survives(md, unzipped):
     assert "forced panic" in p.stdout + p.stderr
 
 
+@pytest.mark.filterwarnings("ignore:overflow encountered")
 def test_solver_failure_discards_and_fmpy_stops(fmu_path):
     sig = np.array([(0.0, 0.0), (0.15, 0.0), (0.2, 1e308), (1.0, 1e308)],
                    dtype=[("time", np.float64), ("force_D.x", np.float64)])
-    r = simulate_fmu(fmu_path, stop_time=1.0, output_interval=0.1, input=sig, timeout=20, output=["D.z"])
+    r = simulate_fmu(fmu_path, stop_time=1.0, output_interval=0.1, input=sig, start_values=P, timeout=20, output=["D.z"])
     assert r["time"][-1] < 0.5, "fmpy stopped at the last successful time"
 
 
@@ -291,32 +300,85 @@ def test_parallel_threads_equal_sequential(md, unzipped):
     assert seq["a"] != seq["b"]
 
 
-def test_libcosimpy_agrees_with_fmpy(fmu_path, vrs):
+# ------------------------------------------------------------------ the shell double pendulum
+# Default scene (n = 2 mesh, 2 ms internal steps), short end times: ~30 ms per internal step.
+
+T_END = 0.04
+
+
+@pytest.fixture(scope="session")
+def shell_fmpy(fmu_path):
+    import time
+    t0 = time.perf_counter()
+    r = simulate_fmu(fmu_path, stop_time=T_END, output_interval=0.01, output=OUTS + ["V", "constraint_violation", "C.x", "C.y", "C.z"], timeout=120)
+    print(f"\nshell pendulum through fmpy: {T_END} s simulated in {time.perf_counter() - t0:.2f} s wall")
+    return r
+
+
+def test_shell_pendulum_matches_rkdms_run(shell_fmpy, tmp_path):
+    import json
+    scene = json.load(open(os.path.join(ROOT, "scenes", "double_pendulum.json")))
+    scene["integrator"]["t_end"] = T_END
+    scene["output"] = {"csv": True, "vtk_every": 1000, "plots": False}
+    path = tmp_path / "double_pendulum.json"
+    path.write_text(json.dumps(scene))
+    exe = os.path.join(ROOT, "target", "release", "rkdms")
+    subprocess.run([exe, "run", str(path), "--out", str(tmp_path / "out"), "--quiet", "--json"],
+                   check=True, capture_output=True, timeout=300)
+    rows = np.genfromtxt(tmp_path / "out" / "series.csv", delimiter=",", names=True)
+    last = rows[-1]
+    assert last["t"] == pytest.approx(T_END, abs=1e-12)
+    r = shell_fmpy
+    pairs = [("D.x", "dx"), ("D.y", "dy"), ("D.z", "dz"), ("B.x", "bx"), ("B.z", "bz"), ("C.y", "cy"),
+             ("v_D.z", "vdz"), ("reaction_A.z", "raz"), ("T", "T"), ("E_total", "E")]
+    for fmu_name, csv_name in pairs:
+        a, b = r[fmu_name][-1], last[csv_name]
+        assert abs(a - b) <= 1e-9 * max(1.0, abs(b)), (fmu_name, a, b)
+
+
+def test_shell_pendulum_energy_and_joints(shell_fmpy):
+    r = shell_fmpy
+    m = 2 * 7810 * 0.01 * math.pi * 0.25 / 2   # two octants, ρ h π R²/2 each
+    scale = m * 9.81 * 0.5
+    drift = np.max(np.abs(r["E_total"] - r["E_total"][0])) / scale
+    print(f"shell pendulum: max |E - E0| / (m g R) over {T_END} s = {drift:.3g}, "
+          f"max violation {np.max(r['constraint_violation']):.3g} m")
+    assert drift < 1e-3
+    assert np.max(r["constraint_violation"]) < 1e-9
+    assert np.allclose(r["E_total"], r["T"] + r["U"] + r["V"], rtol=1e-12, atol=1e-9)
+    assert r["D.z"][-1] < r["D.z"][0], "D falls"
+
+
+def test_libcosimpy_agrees_with_fmpy(fmu_path, vrs, shell_fmpy):
     libcosim = pytest.importorskip("libcosimpy.CosimExecution")
     from libcosimpy.CosimObserver import CosimObserver
     from libcosimpy.CosimSlave import CosimLocalSlave
-    ex = libcosim.CosimExecution.from_step_size(step_size=int(0.1e9))
+    ex = libcosim.CosimExecution.from_step_size(step_size=int(0.01e9))
     idx = ex.add_local_slave(CosimLocalSlave(fmu_path=fmu_path, instance_name="p"))
     obs = CosimObserver.create_last_value()
     ex.add_observer(obs)
-    assert ex.simulate_until(target_time=int(1e9))
+    assert ex.simulate_until(target_time=int(T_END * 1e9))
     got = np.array(obs.last_real_values(idx, [vrs[n] for n in OUTS]))
-    ref = final(simulate_fmu(fmu_path, stop_time=1.0, output_interval=0.1, output=OUTS))
-    print("libcosim - fmpy:", np.max(np.abs(got - ref)))
-    assert np.max(np.abs(got - ref)) < 1e-12
+    ref = final(shell_fmpy)
+    err = np.max(np.abs(got - ref) / np.maximum(1.0, np.abs(ref)))
+    print("libcosim - fmpy, max relative difference:", err)
+    # Positions agree to round-off; the reaction (from λ) is the most sensitive output.
+    assert err < 1e-11
 
 
-def test_ecos_agrees_with_fmpy(fmu_path):
+def test_ecos_agrees_with_fmpy(fmu_path, shell_fmpy):
     ecospy = pytest.importorskip("ecospy")
     from ecospy.EcosSimulation import EcosSimulation
     from ecospy.EcosSimulationStructure import EcosSimulationStructure
     ss = EcosSimulationStructure()
     ss.add_model("p", fmu_path)
-    with EcosSimulation(structure=ss, step_size=0.1) as sim:
+    with EcosSimulation(structure=ss, step_size=0.01) as sim:
         sim.init()
-        sim.step_until(1.0)
+        sim.step_until(T_END)
         got = np.array([sim.get_real(f"p::{n}") for n in OUTS])
         sim.terminate()
-    ref = final(simulate_fmu(fmu_path, stop_time=1.0, output_interval=0.1, output=OUTS))
-    print("ecos - fmpy:", np.max(np.abs(got - ref)))
-    assert np.max(np.abs(got - ref)) < 1e-12
+    ref = final(shell_fmpy)
+    err = np.max(np.abs(got - ref) / np.maximum(1.0, np.abs(ref)))
+    print("ecos - fmpy, max relative difference:", err)
+    # Positions agree to round-off; the reaction (from λ) is the most sensitive output.
+    assert err < 1e-11

@@ -59,6 +59,11 @@ pub fn write_fmu(inputs: &PackageInputs, out: &Path) -> Result<Vec<String>> {
             0o644,
         ),
         (
+            format!("resources/{PLUMBING_SCENE}"),
+            read(&inputs.plumbing_scene)?,
+            0o644,
+        ),
+        (
             "documentation/index.html".into(),
             read(&inputs.documentation)?,
             0o644,
