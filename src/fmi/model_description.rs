@@ -4,6 +4,8 @@ use super::logging::CATEGORIES;
 use super::variables::{self, Causality, Start, Type, UNITS, VARIABLES};
 use std::fmt::Write;
 
+const DESCRIPTION: &str = "Double pendulum of two octant Kirchhoff-Love shells (DMS splines, generalized-alpha); scene plumbing_pendulum.json selects a rigid point-mass model";
+
 fn esc(s: &str) -> String {
     s.replace('&', "&amp;")
         .replace('<', "&lt;")
@@ -23,10 +25,9 @@ pub fn xml(generation_time: Option<&str>) -> String {
     let _ = writeln!(x, r#"<?xml version="1.0" encoding="UTF-8"?>"#);
     let _ = write!(
         x,
-        r#"<fmiModelDescription fmiVersion="2.0" modelName="{}" guid="{}" description="{}" generationTool="rkdms {}" variableNamingConvention="structured" numberOfEventIndicators="0""#,
+        r#"<fmiModelDescription fmiVersion="2.0" modelName="{}" guid="{}" description="{DESCRIPTION}" generationTool="rkdms {}" variableNamingConvention="structured" numberOfEventIndicators="0""#,
         esc(variables::MODEL_NAME),
         variables::guid(),
-        "Double pendulum of two octant Kirchhoff-Love shells (DMS splines, generalized-alpha); scene plumbing_pendulum.json selects a rigid point-mass model",
         env!("CARGO_PKG_VERSION"),
     );
     if let Some(t) = generation_time {

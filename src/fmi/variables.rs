@@ -345,33 +345,6 @@ pub fn guid() -> String {
     )
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn table_is_consistent() {
-        let mut names = std::collections::HashSet::new();
-        for v in VARIABLES {
-            assert!(names.insert(v.name), "duplicate name {}", v.name);
-            match v.causality {
-                Causality::Output => assert_eq!(v.start, Start::None, "{}", v.name),
-                _ => assert_ne!(v.start, Start::None, "{}", v.name),
-            }
-            if let Some(u) = v.unit {
-                assert!(UNITS.iter().any(|x| x.0 == u), "unit {u} undefined");
-            }
-            if let Slot::RealParam(i) = v.slot {
-                assert_eq!(REAL_PARAMS[i], v.name);
-            }
-        }
-        assert!(lookup(TEST_PANIC_VR, Type::Integer).is_none());
-        let g = guid();
-        assert_eq!(g.len(), 38);
-        assert_eq!(g, guid());
-    }
-}
-
 /// Range check of a parameter value before it is stored; the message names the variable.
 /// (The model validates again when it is built.)
 pub fn check_real(var: &Variable, v: f64) -> Result<(), String> {
@@ -410,3 +383,30 @@ pub fn check_real(var: &Variable, v: f64) -> Result<(), String> {
 
 /// Mesh levels accepted by `mesh_level`.
 pub const MESH_LEVELS: std::ops::RangeInclusive<i32> = 1..=16;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn table_is_consistent() {
+        let mut names = std::collections::HashSet::new();
+        for v in VARIABLES {
+            assert!(names.insert(v.name), "duplicate name {}", v.name);
+            match v.causality {
+                Causality::Output => assert_eq!(v.start, Start::None, "{}", v.name),
+                _ => assert_ne!(v.start, Start::None, "{}", v.name),
+            }
+            if let Some(u) = v.unit {
+                assert!(UNITS.iter().any(|x| x.0 == u), "unit {u} undefined");
+            }
+            if let Slot::RealParam(i) = v.slot {
+                assert_eq!(REAL_PARAMS[i], v.name);
+            }
+        }
+        assert!(lookup(TEST_PANIC_VR, Type::Integer).is_none());
+        let g = guid();
+        assert_eq!(g.len(), 38);
+        assert_eq!(g, guid());
+    }
+}
