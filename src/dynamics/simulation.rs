@@ -157,9 +157,14 @@ impl Simulation {
             }
             bboxes.push((lo, hi));
             surfaces.push(bs.map.build()?);
+            // Default mass rule: exact cells-deg4 when the stiffness uses cells (same support
+            // pattern); otherwise the stiffness rule itself, whose pattern holds the mass.
             let rule: Rule = match &bs.mass_quadrature {
                 Some(s) => s.parse()?,
-                None => Rule::Cells { degree: 4 },
+                None => match bs.basis.rule()? {
+                    Rule::Cells { .. } => Rule::Cells { degree: 4 },
+                    r => r,
+                },
             };
             let mass_table = body.basis.table(&rule)?;
             let areal = bs.material.density.unwrap() * bs.material.thickness;
@@ -334,6 +339,11 @@ impl Simulation {
         })
     }
 
+    /// The multibody system and the current state (for running another formulation on it).
+    pub fn into_parts(self) -> (Multibody, State, GenAlpha) {
+        (self.mb, self.st, self.integ)
+    }
+
     pub fn time(&self) -> f64 {
         self.st.t
     }
@@ -347,7 +357,11 @@ impl Simulation {
         self.integ.params
     }
 
-    /// Integrates from time() to time() + h (see the module docs of the FMU contract).
+    /// Integrates exactly from time() to time() + h with internal generalized-α steps of at most
+    /// the scene's max step: fixed steps use ceil(h / h_max (1 − 1e-12)) equal substeps (so h
+    /// differing from a multiple in the last bits does not add a sliver step) and the end time
+    /// is set to exactly time() + h; adaptive steps even out the last two. A failing substep is
+    /// retried as 2, 4, 8 smaller ones. On Err the state is exactly as before the call.
     pub fn advance(&mut self, h: f64) -> Result<AdvanceStats> {
         if !(h.is_finite() && h > 0.0) {
             return Err(Error::Input(format!(

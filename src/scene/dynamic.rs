@@ -27,7 +27,7 @@ pub struct DynamicScene {
     /// Named points; `A`, `B`, `C`, `D` are required by the simulation API (A must be the point of
     /// a ground joint: the pivot).
     pub points: std::collections::BTreeMap<String, PointSpec>,
-    pub integrator: IntegratorSpec,
+    pub integrator: Box<IntegratorSpec>,
     #[serde(default)]
     pub output: OutputSpec,
 }
@@ -48,7 +48,8 @@ pub struct BodySpec {
     pub material: MaterialSpec,
     #[serde(default)]
     pub control_points: ControlPoints,
-    /// Quadrature rule of the mass integral (default `cells-deg4`).
+    /// Quadrature rule of the mass integral (default `cells-deg4` for cell rules, else the
+    /// stiffness rule, so that the mass fits the stiffness pattern).
     #[serde(default)]
     pub mass_quadrature: Option<String>,
     #[serde(default)]
