@@ -382,3 +382,32 @@ def test_ecos_agrees_with_fmpy(fmu_path, shell_fmpy):
     print("ecos - fmpy, max relative difference:", err)
     # Positions agree to round-off; the reaction (from λ) is the most sensitive output.
     assert err < 1e-11
+
+
+def test_shell_pendulum_state_replays_bit_for_bit(md, unzipped):
+    # With Jacobian reuse the state carries the iteration-matrix record (dynamics.md §8).
+    s = slave(md, unzipped, "shell-state", plumbing=False)
+    s.setupExperiment(startTime=0.0)
+    s.enterInitializationMode()
+    s.exitInitializationMode()
+    vr = [v.valueReference for v in md.modelVariables if v.name in OUTS]
+    for i in range(2):
+        s.doStep(i * 0.01, 0.01)
+    st = s.getFMUstate()
+    blob = s.serializeFMUstate(st)
+    for i in range(2, 4):
+        s.doStep(i * 0.01, 0.01)
+    a = s.getReal(vr)
+    s.setFMUstate(st)
+    for i in range(2, 4):
+        s.doStep(i * 0.01, 0.01)
+    assert s.getReal(vr) == a
+    st2 = s.deSerializeFMUstate(blob)
+    s.setFMUstate(st2)
+    for i in range(2, 4):
+        s.doStep(i * 0.01, 0.01)
+    assert s.getReal(vr) == a
+    s.freeFMUstate(st)
+    s.freeFMUstate(st2)
+    s.terminate()
+    s.freeInstance()
