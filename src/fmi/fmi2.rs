@@ -61,7 +61,9 @@ fn guarded(
         );
         return fmi2Error;
     }
-    inst.log.log(fmi2OK, logging::EVENTS, &c_name(f));
+    if inst.log.logging_on {
+        inst.log.log(fmi2OK, logging::EVENTS, &c_name(f));
+    }
     match catch_unwind(AssertUnwindSafe(|| body(&mut *inst))) {
         Ok(Ok(s)) => s,
         Ok(Err(Fail::Arg(msg))) => {
