@@ -22,6 +22,7 @@ pub mod cases;
 pub mod constraints;
 pub mod dynamics;
 pub mod error;
+pub mod fmi;
 pub mod geom;
 pub mod integrator;
 pub mod linalg;

@@ -74,6 +74,18 @@ enum Command {
         #[arg(long, default_value_t = 0.1)]
         arc: f64,
     },
+    /// Write the FMI 2.0 co-simulation FMU (.fmu) from the release cdylib.
+    Fmu {
+        /// Output file (default: target/fmu/rkdms.fmu).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// The cdylib to package (default: librkdms.so beside this executable).
+        #[arg(long)]
+        library: Option<PathBuf>,
+        /// Repository root holding fmu/ and resources/ (default: the current directory).
+        #[arg(long, default_value = ".")]
+        root: PathBuf,
+    },
     /// Benchmarks that print times and ratios.
     Bench {
         #[command(subcommand)]
@@ -92,6 +104,21 @@ enum Bench {
         /// Print one JSON array on stdout.
         #[arg(long)]
         json: bool,
+    },
+    /// Overhead of fmi2DoStep + fmi2GetReal over direct calls of the model behind the FMU.
+    Fmu {
+        /// Communication step (s).
+        #[arg(long, default_value_t = 0.01)]
+        h: f64,
+        /// Number of communication steps.
+        #[arg(long, default_value_t = 50)]
+        steps: usize,
+        /// Repetitions (the best time is reported).
+        #[arg(long, default_value_t = 3)]
+        reps: usize,
+        /// Scene behind the FMU (default: the shell double pendulum).
+        #[arg(long, default_value = "scenes/double_pendulum.json")]
+        scene: PathBuf,
     },
     /// Double pendulum: real-time factor, time per step by stage, Newton iterations, memory.
     Dynamics {
@@ -203,6 +230,16 @@ fn main() -> ExitCode {
         Command::Bench {
             what: Bench::Shell { large, json },
         } => bench_shell(large, json),
+        Command::Bench {
+            what:
+                Bench::Fmu {
+                    h,
+                    steps,
+                    reps,
+                    scene,
+                },
+        } => bench_fmu(h, steps, reps, &scene),
+        Command::Fmu { out, library, root } => write_fmu(out, library, &root),
         Command::Bench {
             what:
                 Bench::Dynamics {
@@ -428,6 +465,113 @@ fn bench_shell(large: bool, json: bool) -> rkdms::Result<()> {
     if json {
         println!("{}", serde_json::to_string(&rows).expect("rows serialize"));
     }
+    Ok(())
+}
+
+fn write_fmu(
+    out: Option<PathBuf>,
+    library: Option<PathBuf>,
+    root: &std::path::Path,
+) -> rkdms::Result<()> {
+    use rkdms::fmi::package::{PackageInputs, write_fmu};
+    let mut inputs = PackageInputs::from_repo(root);
+    inputs.library = match library {
+        Some(l) => l,
+        None => std::env::current_exe()
+            .ok()
+            .and_then(|e| e.parent().map(|d| d.join("librkdms.so")))
+            .unwrap_or(inputs.library),
+    };
+    let out = out.unwrap_or_else(|| root.join("target/fmu/rkdms.fmu"));
+    let entries = write_fmu(&inputs, &out)?;
+    println!(
+        "wrote {} ({} from {})",
+        out.display(),
+        entries.join(", "),
+        inputs.library.display()
+    );
+    Ok(())
+}
+
+fn bench_fmu(h: f64, steps: usize, reps: usize, scene: &std::path::Path) -> rkdms::Result<()> {
+    use rkdms::fmi::host::Host;
+    use rkdms::fmi::model::{Overrides, build_model};
+    use rkdms::fmi::variables::{Causality, Type, VARIABLES, guid};
+    use std::time::Instant;
+    let scene = std::fs::canonicalize(scene).map_err(|e| rkdms::Error::Io {
+        path: scene.display().to_string(),
+        msg: e.to_string(),
+    })?;
+    let res = scene
+        .parent()
+        .unwrap_or(std::path::Path::new("/"))
+        .to_path_buf();
+    let uri = format!("file://{}", res.display());
+    let scene_vr = VARIABLES.iter().position(|v| v.name == "scene").unwrap() as u32;
+    let outs: Vec<u32> = (0..VARIABLES.len() as u32)
+        .filter(|&i| {
+            let v = &VARIABLES[i as usize];
+            v.causality == Causality::Output && v.ty == Type::Real
+        })
+        .collect();
+    let (mut best_direct, mut best_fmu) = (f64::INFINITY, f64::INFINITY);
+    let (mut last_direct, mut last_fmu) = (Vec::new(), Vec::new());
+    // Alternating repetitions; the model build is outside the timed loops.
+    for _ in 0..reps {
+        let mut m = build_model(&scene, &Overrides::default())?;
+        let t0 = Instant::now();
+        for _ in 0..steps {
+            m.advance(h)?;
+            std::hint::black_box(m.outputs());
+        }
+        best_direct = best_direct.min(t0.elapsed().as_secs_f64());
+        let o = m.outputs();
+        last_direct = vec![o.pos_d[0], o.pos_d[1], o.pos_d[2], o.total];
+
+        let mut f = Host::new("bench", &guid(), &uri, false)
+            .ok_or_else(|| rkdms::Error::Input("fmi2Instantiate returned NULL".into()))?;
+        f.set_string(scene_vr, &scene.display().to_string());
+        if f.initialize(0.0, None) != 0 {
+            return Err(rkdms::Error::Input(format!(
+                "initialization failed: {}",
+                f.log_text()
+            )));
+        }
+        let mut vals = Vec::new();
+        let t0 = Instant::now();
+        for i in 0..steps {
+            if f.do_step(i as f64 * h, h) != 0 {
+                return Err(rkdms::Error::Input(format!(
+                    "fmi2DoStep failed: {}",
+                    f.log_text()
+                )));
+            }
+            vals = std::hint::black_box(f.get_real(&outs).1);
+        }
+        best_fmu = best_fmu.min(t0.elapsed().as_secs_f64());
+        let pick = |name: &str| {
+            vals[outs
+                .iter()
+                .position(|&i| VARIABLES[i as usize].name == name)
+                .unwrap()]
+        };
+        last_fmu = vec![pick("D.x"), pick("D.y"), pick("D.z"), pick("E_total")];
+    }
+    let diff = last_direct
+        .iter()
+        .zip(&last_fmu)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f64::max);
+    println!(
+        "bench fmu: {} with {steps} steps of h = {h} s, best of {reps} (model build not timed)\n  direct advance+outputs: {:.3} ms ({:.2} us/step)\n  fmi2DoStep+fmi2GetReal({} outputs): {:.3} ms ({:.2} us/step)\n  overhead: {:+.2} %\n  max |direct - FMU| of D and E_total at the end: {diff:e}",
+        scene.display(),
+        best_direct * 1e3,
+        best_direct * 1e6 / steps as f64,
+        outs.len(),
+        best_fmu * 1e3,
+        best_fmu * 1e6 / steps as f64,
+        100.0 * (best_fmu / best_direct - 1.0),
+    );
     Ok(())
 }
 
