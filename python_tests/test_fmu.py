@@ -19,7 +19,7 @@ from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Slave, fmi2True
 from fmpy.validation import validate_fmu
 
-OUTS = ["A.x", "B.x", "B.z", "D.x", "D.y", "D.z", "v_D.z", "reaction_A.z", "T", "U", "E_total"]
+OUTS = ["A.x", "B.x", "B.z", "D.x", "D.y", "D.z", "v_D.z", "reaction_A.z", "T_kinetic", "V_gravity", "E_total"]
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 # Most tests run the rigid plumbing model (fast); the shell pendulum has its own tests below.
 P = {"scene": "plumbing_pendulum.json"}
@@ -118,14 +118,14 @@ def test_input_signal_moves_the_pivot_and_pushes_d(fmu_path):
 def test_energy_is_nearly_conserved(fmu_path, md):
     # Rigid pendulum, ρ∞ = 0.9, 1 ms steps: generalized-α dissipates at O(h²);
     # the drift is measured against m g L (unit test in test_model.rs checks the order).
-    r = simulate_fmu(fmu_path, stop_time=1.0, output_interval=0.01, start_values=P, output=["E_total", "T", "U", "V"])
+    r = simulate_fmu(fmu_path, stop_time=1.0, output_interval=0.01, start_values=P, output=["E_total", "T_kinetic", "V_gravity", "U_strain"])
     m = 7810 * 0.01 * math.pi * 0.25 / 2
     scale = m * 9.81 * 0.5 * math.sqrt(2)
     drift = np.max(np.abs(r["E_total"] - r["E_total"][0])) / scale
     print("max |E - E0| / (m g L) over 1 s:", drift)
     assert drift < 1e-3
-    assert np.all(r["V"] == 0.0)
-    assert np.allclose(r["E_total"], r["T"] + r["U"] + r["V"], rtol=0, atol=1e-9)
+    assert np.all(r["U_strain"] == 0.0)
+    assert np.allclose(r["E_total"], r["T_kinetic"] + r["V_gravity"] + r["U_strain"], rtol=0, atol=1e-9)
 
 
 def test_call_sequence_and_percent_in_log_messages(fmu_path, tmp_path):
@@ -310,7 +310,7 @@ T_END = 0.04
 def shell_fmpy(fmu_path):
     import time
     t0 = time.perf_counter()
-    r = simulate_fmu(fmu_path, stop_time=T_END, output_interval=0.01, output=OUTS + ["V", "constraint_violation", "C.x", "C.y", "C.z"], timeout=120)
+    r = simulate_fmu(fmu_path, stop_time=T_END, output_interval=0.01, output=OUTS + ["U_strain", "constraint_violation", "C.x", "C.y", "C.z"], timeout=120)
     print(f"\nshell pendulum through fmpy: {T_END} s simulated in {time.perf_counter() - t0:.2f} s wall")
     return r
 
@@ -330,7 +330,7 @@ def test_shell_pendulum_matches_rkdms_run(shell_fmpy, tmp_path):
     assert last["t"] == pytest.approx(T_END, abs=1e-12)
     r = shell_fmpy
     pairs = [("D.x", "dx"), ("D.y", "dy"), ("D.z", "dz"), ("B.x", "bx"), ("B.z", "bz"), ("C.y", "cy"),
-             ("v_D.z", "vdz"), ("reaction_A.z", "raz"), ("T", "T"), ("E_total", "E")]
+             ("v_D.z", "vdz"), ("reaction_A.z", "raz"), ("T_kinetic", "T_kinetic"), ("E_total", "E_total")]
     for fmu_name, csv_name in pairs:
         a, b = r[fmu_name][-1], last[csv_name]
         assert abs(a - b) <= 1e-9 * max(1.0, abs(b)), (fmu_name, a, b)
@@ -345,7 +345,7 @@ def test_shell_pendulum_energy_and_joints(shell_fmpy):
           f"max violation {np.max(r['constraint_violation']):.3g} m")
     assert drift < 1e-3
     assert np.max(r["constraint_violation"]) < 1e-9
-    assert np.allclose(r["E_total"], r["T"] + r["U"] + r["V"], rtol=1e-12, atol=1e-9)
+    assert np.allclose(r["E_total"], r["T_kinetic"] + r["V_gravity"] + r["U_strain"], rtol=1e-12, atol=1e-9)
     assert r["D.z"][-1] < r["D.z"][0], "D falls"
 
 

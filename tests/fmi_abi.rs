@@ -40,8 +40,8 @@ fn outs() -> Vec<u32> {
         "v_D.x",
         "v_D.z",
         "reaction_A.z",
-        "T",
-        "U",
+        "T_kinetic",
+        "V_gravity",
         "E_total",
         "constraint_violation",
     ]
