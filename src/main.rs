@@ -165,7 +165,9 @@ fn main() -> ExitCode {
                     &case, json, step, quadrature, offset, meshes, follower, final_load,
                 )
             } else {
-                paper_shell_case(&case, json, step, quadrature, offset, meshes, bases, out, arc)
+                paper_shell_case(
+                    &case, json, step, quadrature, offset, meshes, bases, out, arc,
+                )
             }
         }
     };
@@ -368,7 +370,8 @@ fn paper_shell_case(
     arc: f64,
 ) -> rkdms::Result<()> {
     let split = |s: String| -> Vec<String> { s.split(',').map(|x| x.trim().to_string()).collect() };
-    if !(step.is_finite() && step > 0.0) || !(arc.is_finite() && arc > 0.0) {
+    let positive = |x: f64| x.is_finite() && x > 0.0;
+    if !positive(step) || !positive(arc) {
         return Err(rkdms::Error::Input(format!(
             "--step ({step}) and --arc ({arc}) must be positive"
         )));
@@ -382,7 +385,10 @@ fn paper_shell_case(
         bases: bases.map(split),
         out,
         arc,
-        command: std::env::args().collect::<Vec<_>>().join(" "),
+        command: std::iter::once("rkdms".to_string())
+            .chain(std::env::args().skip(1))
+            .collect::<Vec<_>>()
+            .join(" "),
     };
     rkdms::cases::table::paper(case, &opts)
 }

@@ -49,6 +49,9 @@ pub const P_MAX: f64 = 400.0;
 pub const SZE_UA: f64 = 4.067;
 pub const SZE_UB: f64 = 8.178;
 
+/// A paper table: rows (mesh n, u(A), u(B)) and the S4R reference (u(A), u(B)).
+pub type PaperTable = (&'static [(usize, f64, f64)], (f64, f64));
+
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Variant {
     Hole,
@@ -78,7 +81,7 @@ impl Variant {
         }
     }
     /// The paper's table: (mesh n, u(A), u(B)) for RKDMS, and its S4R 100 × 100 reference.
-    pub fn paper_table(self) -> (&'static [(usize, f64, f64)], (f64, f64)) {
+    pub fn paper_table(self) -> PaperTable {
         match self {
             Variant::Hole => (
                 &[

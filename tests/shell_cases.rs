@@ -1,0 +1,63 @@
+//! Coarse-mesh versions of the paper's shell cases (seconds). The full mesh sequences are run by
+//! `rkdms paper CASE --out docs/paper`; the tolerances below come from those measured tables.
+use rkdms::cases::{hemisphere, plate_hole, pullout_cylinder};
+use rkdms::study::basis::{BasisKind, Config};
+
+fn dms() -> Config {
+    Config::new(BasisKind::Dms, 0.4, "cells-deg2")
+}
+
+/// Plate with a hole, default DMS: the L² stress error rate between N = 8 and N = 16 (measured
+/// 1.78; 1.81 between 16 and 32, the acceptance pair, in docs/paper/plate-hole.md).
+#[test]
+fn plate_hole_default_basis_converges_at_nearly_second_order() {
+    let rows = plate_hole::run(&[dms()], &[8, 16], &mut |_| {}).unwrap();
+    assert_eq!(rows.len(), 2);
+    let rate = rows[1].rate.unwrap();
+    assert!(rate > 1.7, "rate {rate}");
+    // Absolute error at N = 16 (measured 0.186) below the paper's plain-DMS value 0.217894.
+    let e = rows[1].l2_stress_error.unwrap();
+    assert!(e < 0.217894, "error {e}");
+}
+
+/// Pull-out cylinder on the coarsest mesh of the sequence (6 × 4 × 2): the arc-length path lands
+/// on P_max, the symmetry conditions hold at the probe points, and the values lie below the
+/// references by the amounts of the measured convergence table (6×4: −28 %, −26 %, −3 %;
+/// 12×8: −12 %, −8 %, +5 %).
+#[test]
+fn pullout_cylinder_coarse_mesh_reaches_p_max_below_the_reference() {
+    let (rows, run) = pullout_cylinder::run_mesh(&dms(), 6, 4, 0.3, &mut |_| {}).unwrap();
+    assert!(run.failure.is_none(), "{:?}", run.failure);
+    let last = rows.last().unwrap();
+    assert!((last.load_factor - 1.0).abs() < 1e-12);
+    assert!(last.ua > 0.0 && last.ub > 0.0 && last.uc > 0.0);
+    for (v, r, tol) in [
+        (last.ua, pullout_cylinder::REF_UA, 0.35),
+        (last.ub, pullout_cylinder::REF_UB, 0.35),
+        (last.uc, pullout_cylinder::REF_UC, 0.10),
+    ] {
+        assert!((v / r - 1.0).abs() < tol, "{v} vs {r}");
+    }
+    // Coarse meshes are stiff: the load point moves less than the reference.
+    assert!(last.ua < pullout_cylinder::REF_UA && last.ub < pullout_cylinder::REF_UB);
+    // Load increases monotonically up to the snap region on this mesh, and u_A with it.
+    assert!(rows.windows(2).all(|w| w[1].ua > w[0].ua));
+}
+
+/// Hemisphere with the 18° hole, 4 × 4 × 2: runs to P = 400; the pulled point moves out, the
+/// pushed one in; the vertical rigid mode is fixed at B. The coarse mesh locks strongly (paper
+/// Table 4: |u| = 0.36 / 0.39 on 4 × 4 × 2); our measured radial values are in
+/// docs/paper/hemisphere-hole.md.
+#[test]
+fn hemisphere_hole_coarse_mesh_runs_to_full_load_with_symmetry_and_vertical_fix() {
+    let (rows, run) =
+        hemisphere::run_mesh(&dms(), hemisphere::Variant::Hole, 4, 0.25, &mut |_| {}).unwrap();
+    assert!(run.failure.is_none(), "{:?}", run.failure);
+    let last = rows.last().unwrap();
+    assert!((last.load - hemisphere::P_MAX).abs() < 1e-9);
+    assert!(last.ua > 0.0 && last.ub > 0.0, "{} {}", last.ua, last.ub);
+    assert!(last.ub_z.abs() < 1e-9, "vertical at B {}", last.ub_z);
+    // Below the converged radial values (locking), above the paper's coarse totals.
+    assert!(last.ua < hemisphere::SZE_UA && last.ub < hemisphere::SZE_UB);
+    assert!(last.ua_total > 0.3638 && last.ub_total > 0.3916);
+}
