@@ -5,11 +5,14 @@ use crate::basis::Basis;
 use crate::constraints::shell::eval_at_point;
 use crate::error::Result;
 use crate::geom::Vec2;
+use crate::linalg::{Assembler, solve_lu};
 use crate::mesh::Mesh;
 use crate::quadrature::Rule;
 use crate::shell::ShellMaterial;
 use crate::shell::geometry::{SurfaceMap, control_points_l2, control_points_qi};
 use crate::shell::model::ShellModel;
+use crate::shell::statics::ShellStatic;
+use crate::solver::StaticSystem;
 use crate::study::basis::{BasisKind, Built, Config};
 
 /// How the reference control points are obtained from the map.
@@ -112,4 +115,69 @@ pub fn peak_memory_mib() -> Option<f64> {
     let line = s.lines().find(|l| l.starts_with("VmHWM:"))?;
     let kb: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
     Some(kb / 1024.0)
+}
+
+/// A [`ShellStatic`] whose tangent may become indefinite (past a limit or bifurcation point on an
+/// arc-length path): where the Cholesky factorization fails, the reduced tangent is assembled
+/// again and solved by sparse LU with partial pivoting (one LU per solve; only in the indefinite
+/// stretch). Counts the LU fallbacks.
+pub struct IndefiniteFallback<'a> {
+    pub inner: ShellStatic<'a>,
+    asm: Assembler,
+    lu: Option<faer::sparse::SparseColMat<usize, f64>>,
+    pub lu_fallbacks: usize,
+}
+
+impl<'a> IndefiniteFallback<'a> {
+    pub fn new(inner: ShellStatic<'a>) -> Self {
+        let asm = Assembler::new(inner.model.pattern().clone());
+        IndefiniteFallback {
+            inner,
+            asm,
+            lu: None,
+            lu_fallbacks: 0,
+        }
+    }
+}
+
+impl StaticSystem for IndefiniteFallback<'_> {
+    fn dim(&self) -> usize {
+        self.inner.dim()
+    }
+    fn residual(&mut self, u: &[f64], lambda: f64, r: &mut [f64]) -> Result<()> {
+        self.inner.residual(u, lambda, r)
+    }
+    fn load_vector(&mut self, u: &[f64], out: &mut [f64]) -> Result<()> {
+        self.inner.load_vector(u, out)
+    }
+    fn factor_tangent(&mut self, u: &[f64], lambda: f64) -> Result<()> {
+        match self.inner.factor_tangent(u, lambda) {
+            Ok(()) => {
+                self.lu = None;
+                Ok(())
+            }
+            Err(crate::Error::Linalg(m)) if m.contains("not positive definite") => {
+                let t0 = std::time::Instant::now();
+                let x = self.inner.positions(u);
+                let mut f = vec![0.0; self.inner.model.num_dofs()];
+                self.inner.model.tangent(&x, &mut self.asm, &mut f)?;
+                self.lu = Some(self.inner.elim.reduce_matrix(self.asm.matrix())?);
+                self.inner.times.assembly += t0.elapsed();
+                self.lu_fallbacks += 1;
+                Ok(())
+            }
+            Err(e) => Err(e),
+        }
+    }
+    fn solve(&mut self, b: &mut [f64]) -> Result<()> {
+        match &self.lu {
+            Some(k) => {
+                let t0 = std::time::Instant::now();
+                solve_lu(k.as_ref(), b)?;
+                self.inner.times.factorization += t0.elapsed();
+                Ok(())
+            }
+            None => self.inner.solve(b),
+        }
+    }
 }

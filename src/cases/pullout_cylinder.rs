@@ -15,7 +15,7 @@
 //! (The brief mentions rigid diaphragms; the benchmark of Sze 2004 §3.5 and the notes have both
 //! ends free, which is what is modelled.)
 
-use super::common::{Body, Geometry, peak_memory_mib};
+use super::common::{Body, Geometry, IndefiniteFallback, peak_memory_mib};
 use crate::constraints::EdgePoints;
 use crate::constraints::shell::edge_symmetry_rows;
 use crate::error::{Error, Result};
@@ -80,6 +80,8 @@ pub struct MeshRun {
     pub seconds: f64,
     pub steps: usize,
     pub times: StageTimes,
+    /// Tangents that were indefinite (solved by LU instead of Cholesky).
+    pub lu_fallbacks: usize,
     pub peak_memory_mib: Option<f64>,
     pub failure: Option<String>,
 }
@@ -160,11 +162,12 @@ pub fn run_mesh(
     let n = body.model.num_dofs();
     let mut f = vec![0.0; n];
     add_point_force(body.basis(), &POINT_A, [0.0, 0.0, 0.25 * P_MAX], &mut f)?;
-    let mut sys = ShellStatic::new(&body.model, &rows, f)?;
+    let mut sys = IndefiniteFallback::new(ShellStatic::new(&body.model, &rows, f)?);
     let dim = crate::solver::StaticSystem::dim(&sys);
     let f_norm = sys
+        .inner
         .elim
-        .reduce_vector(&sys.f_ref)
+        .reduce_vector(&sys.inner.f_ref)
         .iter()
         .map(|v| v * v)
         .sum::<f64>()
@@ -230,7 +233,7 @@ pub fn run_mesh(
     let secs = t0.elapsed().as_secs_f64();
     let mut out = Vec::new();
     for p in &points {
-        let x = sys.positions(&p.u);
+        let x = sys.inner.positions(&p.u);
         let ua = body.displacement(&x, &POINT_A)?;
         let ub = body.displacement(&x, &point_b())?;
         let uc = body.displacement(&x, &point_c())?;
@@ -257,7 +260,7 @@ pub fn run_mesh(
     }
     if let Some(last) = out.last() {
         progress(&format!(
-            "{} {mesh_name} ({n} DOFs, {dim} free): {} steps, P/P_max = {:.4}: w_A = {:.4} ({:+.2} %), -u_B = {:.4} ({:+.2} %), -u_C = {:.4} ({:+.2} %); {:.1} s (assembly {:.1} s, factorization {:.1} s, solve {:.2} s, {} factorizations){}",
+            "{} {mesh_name} ({n} DOFs, {dim} free): {} steps, P/P_max = {:.4}: w_A = {:.4} ({:+.2} %), -u_B = {:.4} ({:+.2} %), -u_C = {:.4} ({:+.2} %); {:.1} s (assembly {:.1} s, factorization {:.1} s, solve {:.2} s, {} factorizations{}){}",
             cfg.basis.name(),
             out.len() - 1,
             last.load_factor,
@@ -268,10 +271,15 @@ pub fn run_mesh(
             last.uc,
             100.0 * (last.uc / REF_UC - 1.0),
             secs,
-            sys.times.assembly.as_secs_f64(),
-            sys.times.factorization.as_secs_f64(),
-            sys.times.solve.as_secs_f64(),
-            sys.times.factorizations,
+            sys.inner.times.assembly.as_secs_f64(),
+            sys.inner.times.factorization.as_secs_f64(),
+            sys.inner.times.solve.as_secs_f64(),
+            sys.inner.times.factorizations,
+            if sys.lu_fallbacks > 0 {
+                format!(", {} indefinite tangents solved by LU", sys.lu_fallbacks)
+            } else {
+                String::new()
+            },
             failure
                 .as_deref()
                 .map(|f| format!("; {f}"))
@@ -285,7 +293,8 @@ pub fn run_mesh(
         reduced_dofs: dim,
         seconds: secs,
         steps: points.len().saturating_sub(1),
-        times: sys.times.clone(),
+        times: sys.inner.times.clone(),
+        lu_fallbacks: sys.lu_fallbacks,
         peak_memory_mib: peak_memory_mib(),
         failure,
     };

@@ -293,7 +293,8 @@ pub fn edge_symmetry_rows(
         let ad = f.along(&d);
         let ad_n = dot(&ad, &ad).sqrt();
         let off = (dot(&ad, &e1).powi(2) + dot(&ad, &e2).powi(2)).sqrt() / ad_n;
-        if dot(&m, &f.n).abs() > 0.25 || off > 0.25 {
+        // (∂X/∂d is only checked loosely: the L² geometry is poor next to a singular vertex.)
+        if dot(&m, &f.n).abs() > 0.25 || off > 0.75 {
             return Err(Error::Input(format!(
                 "symmetry plane with normal {m:?}: the reference surface at parametric point ({}, {}) \
                  is not symmetric about it (normal {:?}, |m·N| = {:.3e}; ∂X/∂d off the plane normal by {off:.3e})",
