@@ -258,7 +258,8 @@ pub fn edge_clamped_rows(
 /// The in-plane components are taken along two constant unit vectors ⊥ m (not along the
 /// pointwise tangent and normal of the discrete geometry, whose small variation would turn
 /// redundant rows into spurious constraints). Errors if the reference geometry is not symmetric
-/// about the plane at a constraint point (|m·N| or |P_m ∂X/∂d|/|∂X/∂d| above 0.25: a wrong plane, not the O(h³) error of the discrete geometry).
+/// about the plane at a constraint point (|m·N| above 0.25: a wrong plane, not the error of the
+/// discrete geometry).
 pub fn edge_symmetry_rows(
     basis: &dyn Basis,
     x0: &[[f64; 3]],
@@ -293,8 +294,9 @@ pub fn edge_symmetry_rows(
         let ad = f.along(&d);
         let ad_n = dot(&ad, &ad).sqrt();
         let off = (dot(&ad, &e1).powi(2) + dot(&ad, &e2).powi(2)).sqrt() / ad_n;
-        // (∂X/∂d is only checked loosely: the L² geometry is poor next to a singular vertex.)
-        if dot(&m, &f.n).abs() > 0.25 || off > 0.75 {
+        // ∂X/∂d is reported but not checked: next to a singular vertex of the map (the octant's
+        // pole) the discrete geometry's ∂X/∂d is poor while the surface still meets the plane.
+        if dot(&m, &f.n).abs() > 0.25 {
             return Err(Error::Input(format!(
                 "symmetry plane with normal {m:?}: the reference surface at parametric point ({}, {}) \
                  is not symmetric about it (normal {:?}, |m·N| = {:.3e}; ∂X/∂d off the plane normal by {off:.3e})",
