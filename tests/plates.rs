@@ -122,9 +122,13 @@ fn patch_tests_pass_with_cell_integration_and_fail_with_the_paper_rule() {
     let mesh = rectangle(6, 6, 0.0, 0.0, 1.0, 1.0, Diagonal::Slash).unwrap();
     for offset in [0.08, 0.4] {
         let built = Built::new(&cfg(BasisKind::Dms, offset, "cells-deg2"), mesh.clone()).unwrap();
-        let t = built.table(&"cells-deg2".parse().unwrap()).unwrap();
-        let (m, b) = patch_residuals(built.basis(), &t).unwrap();
-        assert!(m < 1e-12 && b < 1e-12, "DMS ρ={offset} cells: {m:e} {b:e}");
+        // One point per cell sub-triangle suffices: on each cell the membrane integrand of the
+        // patch test is linear and the bending integrand constant.
+        for rule in ["cells-deg2", "cells-deg1"] {
+            let t = built.table(&rule.parse().unwrap()).unwrap();
+            let (m, b) = patch_residuals(built.basis(), &t).unwrap();
+            assert!(m < 1e-12 && b < 1e-12, "DMS ρ={offset} {rule}: {m:e} {b:e}");
+        }
         let t = built.table(&"paper".parse().unwrap()).unwrap();
         let (m, b) = patch_residuals(built.basis(), &t).unwrap();
         assert!(
