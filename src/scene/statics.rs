@@ -535,21 +535,7 @@ pub fn run_from(
     let title = scene.title.clone();
     // The driver owns the system mutably; positions only need the elimination and X.
     let elim = sys.elim.clone();
-    let positions = |u: &[f64]| -> Vec<[f64; 3]> {
-        let full = elim.expand(u);
-        body.model
-            .x0
-            .iter()
-            .enumerate()
-            .map(|(a, x)| {
-                [
-                    x[0] + full[3 * a],
-                    x[1] + full[3 * a + 1],
-                    x[2] + full[3 * a + 2],
-                ]
-            })
-            .collect()
-    };
+    let positions = |u: &[f64]| crate::shell::statics::positions(&elim, &body.model.x0, u);
     let mut on_point = |p: &PathPoint| -> ControlFlow<()> {
         let x = positions(&p.u);
         let values: Vec<ProbeValue> = probes.iter().map(|pr| pr.value(&body, &x)).collect();

@@ -21,6 +21,21 @@ pub struct StageTimes {
     pub factorizations: usize,
 }
 
+/// Control points `X + T ũ + u_p` for reduced coordinates `ũ` (3 DOFs per node).
+pub fn positions(elim: &ConstraintElimination, x0: &[[f64; 3]], u: &[f64]) -> Vec<[f64; 3]> {
+    let full = elim.expand(u);
+    x0.iter()
+        .enumerate()
+        .map(|(a, x)| {
+            [
+                x[0] + full[3 * a],
+                x[1] + full[3 * a + 1],
+                x[2] + full[3 * a + 2],
+            ]
+        })
+        .collect()
+}
+
 pub struct ShellStatic<'a> {
     pub model: &'a ShellModel,
     pub elim: ConstraintElimination,
@@ -58,19 +73,7 @@ impl<'a> ShellStatic<'a> {
 
     /// Current control points for reduced coordinates `ũ`.
     pub fn positions(&self, u: &[f64]) -> Vec<[f64; 3]> {
-        let full = self.elim.expand(u);
-        self.model
-            .x0
-            .iter()
-            .enumerate()
-            .map(|(a, x)| {
-                [
-                    x[0] + full[3 * a],
-                    x[1] + full[3 * a + 1],
-                    x[2] + full[3 * a + 2],
-                ]
-            })
-            .collect()
+        positions(&self.elim, &self.model.x0, u)
     }
 
     fn set_positions(&mut self, u: &[f64]) {
