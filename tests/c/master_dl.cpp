@@ -66,7 +66,7 @@ int main(int argc, char **argv) {
     CHECK(a && b, "two instances");
     if (!a || !b) return 1;
     const fmi2ValueReference force[] = {VR_FORCE_D_X, VR_FORCE_D_Z};
-    const fmi2ValueReference out[] = {VR_D_X, VR_D_Y, VR_D_Z, VR_V_D_Z, VR_REACTION_A_Z, VR_T, VR_U};
+    const fmi2ValueReference out[] = {VR_D_X, VR_D_Y, VR_D_Z, VR_V_D_Z, VR_REACTION_A_Z, VR_T_KINETIC, VR_V_GRAVITY};
     const size_t nout = sizeof out / sizeof out[0];
     const fmi2ValueReference scene = VR_SCENE;
     const fmi2String plumbing = "plumbing_pendulum.json";
