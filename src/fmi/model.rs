@@ -8,53 +8,9 @@ use crate::error::{Error, Result};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
-/// Statistics of one `advance` (mirrors `AdvanceStats`).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
-pub struct AdvanceStats {
-    pub steps: usize,
-    pub newton_iterations: usize,
-}
-
-/// The outputs of the current state (mirrors `Outputs`).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
-pub struct Outputs {
-    pub pos_a: [f64; 3],
-    pub pos_b: [f64; 3],
-    pub pos_c: [f64; 3],
-    pub pos_d: [f64; 3],
-    pub vel_d: [f64; 3],
-    /// Force the ground pivot exerts on the pendulum at A (N).
-    pub reaction_a: [f64; 3],
-    /// T: kinetic energy (J).
-    pub kinetic: f64,
-    /// V: deformation (strain) energy (J).
-    pub strain: f64,
-    /// U: gravitational potential, m g z summed (J).
-    pub gravity_potential: f64,
-    /// T + U + V (J).
-    pub total: f64,
-    /// Max-norm of the position constraint residual (m).
-    pub constraint_violation: f64,
-    /// Of the last `advance`.
-    pub newton_iterations: usize,
-    /// Of the last `advance`.
-    pub steps: usize,
-}
-
-/// Parameter overrides (mirrors `crate::scene::dynamic::Overrides`); `None` keeps the scene's value.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-pub struct Overrides {
-    pub young: Option<f64>,
-    pub poisson: Option<f64>,
-    pub density: Option<f64>,
-    pub radius: Option<f64>,
-    pub thickness: Option<f64>,
-    pub gravity: Option<f64>,
-    pub rho_inf: Option<f64>,
-    pub max_step: Option<f64>,
-    pub tolerance: Option<f64>,
-    pub mesh_level: Option<usize>,
-}
+// The FMI layer speaks the types of the simulation it drives: one definition each.
+pub use crate::dynamics::simulation::{AdvanceStats, Outputs};
+pub use crate::scene::dynamic::Overrides;
 
 /// What the FMI layer needs from a time integrator.
 ///
@@ -105,19 +61,8 @@ pub fn build_model(scene: &Path, overrides: &Overrides) -> Result<Box<dyn CoSimM
     }
     match crate::scene::parse(&text, &origin)? {
         crate::scene::Scene::Dynamic(mut d) => {
-            d.apply(&crate::scene::dynamic::Overrides {
-                young: overrides.young,
-                poisson: overrides.poisson,
-                density: overrides.density,
-                radius: overrides.radius,
-                thickness: overrides.thickness,
-                gravity: overrides.gravity,
-                rho_inf: overrides.rho_inf,
-                max_step: overrides.max_step,
-                tolerance: overrides.tolerance,
-                mesh_level: overrides.mesh_level,
-            })
-            .map_err(|e| Error::Input(format!("{origin}: {e}")))?;
+            d.apply(overrides)
+                .map_err(|e| Error::Input(format!("{origin}: {e}")))?;
             let base = scene.parent().unwrap_or(Path::new("."));
             let sim = crate::dynamics::simulation::Simulation::from_scene(&d, base)?;
             Ok(Box::new(ShellPendulum { sim }))
@@ -141,11 +86,7 @@ impl CoSimModel for ShellPendulum {
         self.sim.num_dofs()
     }
     fn advance(&mut self, h: f64) -> Result<AdvanceStats> {
-        let s = self.sim.advance(h)?;
-        Ok(AdvanceStats {
-            steps: s.steps,
-            newton_iterations: s.newton_iterations,
-        })
+        self.sim.advance(h)
     }
     fn set_pivot_position(&mut self, p: [f64; 3]) {
         self.sim.set_pivot_position(p)
@@ -154,22 +95,7 @@ impl CoSimModel for ShellPendulum {
         self.sim.set_force_d(f)
     }
     fn outputs(&self) -> Outputs {
-        let o = self.sim.outputs();
-        Outputs {
-            pos_a: o.pos_a,
-            pos_b: o.pos_b,
-            pos_c: o.pos_c,
-            pos_d: o.pos_d,
-            vel_d: o.vel_d,
-            reaction_a: o.reaction_a,
-            kinetic: o.kinetic,
-            strain: o.strain,
-            gravity_potential: o.gravity_potential,
-            total: o.total,
-            constraint_violation: o.constraint_violation,
-            newton_iterations: o.newton_iterations,
-            steps: o.steps,
-        }
+        self.sim.outputs()
     }
     fn state(&self) -> Result<Vec<u8>> {
         encode_state(&self.sim.state())
