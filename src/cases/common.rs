@@ -181,3 +181,19 @@ impl StaticSystem for IndefiniteFallback<'_> {
         }
     }
 }
+
+/// Timing and size of one mesh's run.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct MeshRun {
+    pub basis: String,
+    pub mesh: String,
+    pub dofs: usize,
+    pub reduced_dofs: usize,
+    pub seconds: f64,
+    pub steps: usize,
+    pub times: crate::shell::statics::StageTimes,
+    /// Tangents that were indefinite (solved by LU instead of Cholesky).
+    pub lu_fallbacks: usize,
+    pub peak_memory_mib: Option<f64>,
+    pub failure: Option<String>,
+}

@@ -22,6 +22,7 @@
 //! 4.067 / 8.178, and the vertical components and totals |u|, which compare with the paper's
 //! tables (benchmarks.md §4: the paper's u(A) is most likely |u(A)|).
 
+pub use super::common::MeshRun;
 use super::common::{Body, Geometry, peak_memory_mib};
 use crate::basis::BasisPoint;
 use crate::constraints::shell::{edge_symmetry_rows, point_rows};
@@ -33,7 +34,7 @@ use crate::mesh::generate::{Diagonal, TriangleSplit, rectangle, triangle_domain}
 use crate::shell::ShellMaterial;
 use crate::shell::geometry::{Octant, SphereRect, SurfaceMap};
 use crate::shell::loads::add_point_force;
-use crate::shell::statics::{ShellStatic, StageTimes};
+use crate::shell::statics::ShellStatic;
 use crate::solver::{LoadStepping, NewtonParams};
 use crate::study::basis::Config;
 use serde::Serialize;
@@ -137,19 +138,6 @@ pub struct Row {
     pub ub_total: f64,
     pub seconds: f64,
     pub iterations: usize,
-    pub failure: Option<String>,
-}
-
-#[derive(Clone, Debug, Serialize)]
-pub struct MeshRun {
-    pub basis: String,
-    pub mesh: String,
-    pub dofs: usize,
-    pub reduced_dofs: usize,
-    pub seconds: f64,
-    pub steps: usize,
-    pub times: StageTimes,
-    pub peak_memory_mib: Option<f64>,
     pub failure: Option<String>,
 }
 
@@ -337,6 +325,7 @@ pub fn run_mesh(
         seconds: secs,
         steps: pts.len().saturating_sub(1),
         times: sys.times.clone(),
+        lu_fallbacks: 0,
         peak_memory_mib: peak_memory_mib(),
         failure,
     };

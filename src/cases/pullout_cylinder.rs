@@ -15,6 +15,7 @@
 //! (The brief mentions rigid diaphragms; the benchmark of Sze 2004 §3.5 and the notes have both
 //! ends free, which is what is modelled.)
 
+pub use super::common::MeshRun;
 use super::common::{Body, Geometry, IndefiniteFallback, peak_memory_mib};
 use crate::constraints::EdgePoints;
 use crate::constraints::shell::edge_symmetry_rows;
@@ -24,7 +25,7 @@ use crate::mesh::generate::{Diagonal, rectangle};
 use crate::shell::ShellMaterial;
 use crate::shell::geometry::Cylinder;
 use crate::shell::loads::add_point_force;
-use crate::shell::statics::{ShellStatic, StageTimes};
+use crate::shell::statics::ShellStatic;
 use crate::solver::{ArcLength, NewtonParams, PathPoint, newton};
 use crate::study::basis::Config;
 use serde::Serialize;
@@ -67,22 +68,6 @@ pub struct Row {
     pub seconds: f64,
     pub iterations: usize,
     /// Set on the last row of a path that stopped before P_max (why, where).
-    pub failure: Option<String>,
-}
-
-/// Timing and size of one mesh's run.
-#[derive(Clone, Debug, Serialize)]
-pub struct MeshRun {
-    pub basis: String,
-    pub mesh: String,
-    pub dofs: usize,
-    pub reduced_dofs: usize,
-    pub seconds: f64,
-    pub steps: usize,
-    pub times: StageTimes,
-    /// Tangents that were indefinite (solved by LU instead of Cholesky).
-    pub lu_fallbacks: usize,
-    pub peak_memory_mib: Option<f64>,
     pub failure: Option<String>,
 }
 
