@@ -73,6 +73,9 @@ enum Command {
         /// Pull-out cylinder: maximum arc length per step (displacement units per √DOF).
         #[arg(long, default_value_t = 0.1)]
         arc: f64,
+        /// Clamped plate: membrane law, svk (the paper's), hencky (logarithmic strain) or biot.
+        #[arg(long, default_value = "svk")]
+        membrane_law: String,
     },
     /// Write the FMI 2.0 co-simulation FMU (.fmu) from the release cdylib.
     Fmu {
@@ -282,11 +285,19 @@ fn main() -> ExitCode {
             bases,
             out,
             arc,
+            membrane_law,
         } => {
             if case == "clamped-plate" {
-                paper(
-                    &case, json, step, quadrature, offset, meshes, follower, final_load, out,
-                )
+                membrane_law.parse().and_then(|law| {
+                    paper(
+                        &case, json, step, quadrature, offset, meshes, follower, final_load, out,
+                        law,
+                    )
+                })
+            } else if membrane_law != "svk" {
+                Err(rkdms::Error::Input(format!(
+                    "--membrane-law {membrane_law}: only the clamped-plate case takes another membrane law"
+                )))
             } else {
                 paper_shell_case(
                     &case, json, step, quadrature, offset, meshes, bases, out, arc,
@@ -414,6 +425,7 @@ fn paper(
     follower: bool,
     final_load: Option<f64>,
     out: Option<PathBuf>,
+    law: rkdms::shell::MembraneLaw,
 ) -> rkdms::Result<()> {
     let rule: rkdms::quadrature::Rule = match quadrature {
         Some(q) => q.parse()?,
@@ -440,16 +452,18 @@ fn paper(
                 &rule,
                 meshes.as_deref(),
                 follower,
+                law,
                 &mut |l| eprintln!("{l}"),
             )?;
             let command = command_line();
             let load = if follower { "follower" } else { "dead" };
             let data = serde_json::json!({
                 "case": case, "command": command, "pressure": load, "quadrature": rule.to_string(),
+                "membrane_law": law.to_string(),
                 "reference_final_w_over_h": W_FINAL_REF, "rows": rows,
             });
             let mut md = format!(
-                "clamped-plate: quarter plate, {load} pressure, quadrature {rule}; w/h at the centre against q̄.\n\n| mesh | DOFs | q̄ | w/h (ours) | linear w/h | Newton its |\n|---|---|---|---|---|---|\n"
+                "clamped-plate: quarter plate, {load} pressure, quadrature {rule}, membrane law {law}; w/h at the centre against q̄.\n\n| mesh | DOFs | q̄ | w/h (ours) | linear w/h | Newton its |\n|---|---|---|---|---|---|\n"
             );
             for r in &rows {
                 md.push_str(&format!(

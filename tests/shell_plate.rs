@@ -151,7 +151,13 @@ fn large_deflection_stiffens_below_the_linear_line() {
 #[test]
 fn follower_pressure_deflects_more_than_dead_load() {
     use rkdms::cases::clamped_plate::ClampedPlate;
-    let plate = ClampedPlate::new(4, &KnotParams::default(), &Rule::default()).unwrap();
+    let plate = ClampedPlate::new(
+        4,
+        &KnotParams::default(),
+        &Rule::default(),
+        rkdms::shell::MembraneLaw::default(),
+    )
+    .unwrap();
     let (dead, _) = plate.run(300.0, 100.0, false).unwrap();
     let (follow, _) = plate.run(300.0, 100.0, true).unwrap();
     let (wd, wf) = (dead.last().unwrap().1, follow.last().unwrap().1);
@@ -164,6 +170,36 @@ fn follower_pressure_deflects_more_than_dead_load() {
     );
     // ... at large deflection the follower load, tilted outwards, deflects the centre more.
     assert!(wf > wd && wf < 1.05 * wd, "dead {wd}, follower {wf}");
+}
+
+/// The membrane law matters only once the membrane strain is finite: at small load the three
+/// laws give the same deflection (they agree to first order in ε), at q̄ = 375 (centre membrane
+/// strain ≈ 3 %) the softer the law in tension the larger the deflection: svk (S ≈ E(e + e²/2))
+/// < biot (E(e − e²)) < hencky (E(e − 5e²/2)), with gaps of the size the expansions predict.
+#[test]
+fn membrane_laws_agree_at_small_load_and_order_by_tension_softness() {
+    use rkdms::cases::clamped_plate::ClampedPlate;
+    use rkdms::shell::MembraneLaw;
+    let run = |law| {
+        let plate = ClampedPlate::new(4, &KnotParams::default(), &Rule::default(), law).unwrap();
+        let (small, _) = plate.run(5.0, 5.0, true).unwrap();
+        let (path, _) = plate.run(375.0, 25.0, true).unwrap();
+        (small.last().unwrap().1, path.last().unwrap().1)
+    };
+    let (s_svk, w_svk) = run(MembraneLaw::SaintVenantKirchhoff);
+    let (s_biot, w_biot) = run(MembraneLaw::Biot);
+    let (s_hen, w_hen) = run(MembraneLaw::Hencky);
+    for s in [s_biot, s_hen] {
+        assert!((s / s_svk - 1.0).abs() < 2e-3, "q̄ = 5: {s} vs {s_svk}");
+    }
+    assert!(w_svk < w_biot && w_biot < w_hen, "{w_svk} {w_biot} {w_hen}");
+    // Relative membrane softness biot : hencky = 1.5 : 3 against svk, so the deflection gaps
+    // should be in about that ratio (1:2).
+    let ratio = (w_hen - w_svk) / (w_biot - w_svk);
+    assert!((1.6..2.4).contains(&ratio), "gap ratio {ratio}");
+    eprintln!(
+        "w/h at q̄ = 375, 4×4×2: svk {w_svk:.4}, biot {w_biot:.4}, hencky {w_hen:.4}; gap ratio {ratio:.2}"
+    );
 }
 
 #[test]

@@ -15,9 +15,9 @@ use crate::geom::Vec2;
 use crate::linalg::ConstraintRow;
 use crate::mesh::generate::{Diagonal, rectangle};
 use crate::quadrature::Rule;
-use crate::shell::ShellMaterial;
 use crate::shell::model::ShellModel;
 use crate::shell::statics::ShellStatic;
+use crate::shell::{MembraneLaw, ShellMaterial};
 use crate::solver::{LoadStepping, NewtonParams, StaticSystem};
 use serde::Serialize;
 use std::time::Instant;
@@ -54,14 +54,25 @@ pub struct ClampedPlate {
 }
 
 impl ClampedPlate {
-    pub fn new(n: usize, knots: &KnotParams, rule: &Rule) -> Result<ClampedPlate> {
+    /// `law`: the membrane law (the paper's St. Venant-Kirchhoff, or Hencky for comparison with
+    /// finite-strain references such as ABAQUS S4R).
+    pub fn new(
+        n: usize,
+        knots: &KnotParams,
+        rule: &Rule,
+        law: MembraneLaw,
+    ) -> Result<ClampedPlate> {
         let mesh = rectangle(n, n, 0.0, 0.0, A, A, Diagonal::Slash)?;
         let basis = Dms::new(mesh, knots)?;
         let table = BasisTable::build(&basis, None, rule)?;
         let cx = basis.quasi_interpolate(&|p: &Vec2| (p.x, [1.0, 0.0], [0.0; 3]));
         let cy = basis.quasi_interpolate(&|p: &Vec2| (p.y, [0.0, 1.0], [0.0; 3]));
         let x0 = cx.iter().zip(&cy).map(|(x, y)| [*x, *y, 0.0]).collect();
-        let model = ShellModel::new(table, x0, ShellMaterial::new(12.0, 0.0, 1.0)?)?;
+        let model = ShellModel::new(
+            table,
+            x0,
+            ShellMaterial::new(12.0, 0.0, 1.0)?.with_membrane_law(law),
+        )?;
         let m = basis.mesh();
         let tag = |s: &str| {
             m.tag_id(s)
@@ -168,6 +179,7 @@ impl ClampedPlate {
 }
 
 /// The paper's mesh sequence I–III with the default basis; rows ordered by mesh then load.
+#[allow(clippy::too_many_arguments)] // one argument per CLI option of `rkdms paper clamped-plate`
 pub fn run_paper(
     qbar_end: f64,
     step: f64,
@@ -175,6 +187,7 @@ pub fn run_paper(
     rule: &Rule,
     only: Option<&[String]>,
     follower: bool,
+    law: MembraneLaw,
     progress: &mut dyn FnMut(&str),
 ) -> Result<Vec<Row>> {
     let mut rows = Vec::new();
@@ -205,7 +218,7 @@ pub fn run_paper(
         }
         let name = name.as_str();
         let t0 = Instant::now();
-        let plate = ClampedPlate::new(n, knots, rule)?;
+        let plate = ClampedPlate::new(n, knots, rule, law)?;
         let (path, times) = plate.run(qbar_end, step.min(qbar_end), follower)?;
         let secs = t0.elapsed().as_secs_f64();
         for (qbar, w, it) in path {

@@ -9,8 +9,9 @@
 //!   equator free. Paper Table 4.
 //! * `Rect`: the full hemisphere on the same map with θ ∈ [0, π/2]: the edge ξ = 0 collapses to
 //!   the pole, where the coefficients are tied by rows u_x = u_y = 0 and u_z(p) = u_z(pole) along
-//!   that edge (the pole moves as one point, along the axis by symmetry; the continuity of the
-//!   tangent plane across the pole is not imposed). Paper Table 5.
+//!   that edge (the pole moves as one point, along the axis by symmetry), and ∂u_z/∂ξ = 0 there
+//!   (the tangent plane at the pole stays horizontal, as both symmetry planes require, so the
+//!   meridians meet without a kink). Paper Table 5.
 //! * `Tri`: the full hemisphere quarter as the octant map [`Octant`] (paper Eq. 41) on the
 //!   triangle (0,0), (πr/2, 0), (πr/2, πr/2), n × n × 6; symmetry on η = 0 (y = 0) and η = ξ
 //!   (x = 0), both with the mirror direction d = (0, 1); geometry by L² projection (the map is
@@ -218,6 +219,15 @@ pub fn build(cfg: &Config, v: Variant, n: usize) -> Result<(Body, Vec<Constraint
                     }
                     rows.push((entries, 0.0));
                 }
+                // Tangent plane at the pole: by the two symmetry planes the deformed normal
+                // there stays e_z, so every meridian leaves the pole horizontally,
+                // ∂u_z/∂ξ = 0 (the reference ∂Z/∂ξ = −sin θ vanishes at θ = 0). Without it
+                // the meridians may meet at the pole with a kink (a cone point).
+                let entries: Vec<(usize, f64)> = (0..bp.len())
+                    .filter(|&i| bp.grad[i][0] != 0.0)
+                    .map(|i| (3 * bp.nodes[i] as usize + 2, bp.grad[i][0]))
+                    .collect();
+                rows.push((entries, 0.0));
             }
         }
     }
@@ -333,4 +343,49 @@ pub fn run_mesh(
         failure,
     };
     Ok((out, run))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::basis::evaluate;
+    use crate::cases::common::case_configs;
+    use crate::linalg::ConstraintElimination;
+    use crate::rng::SplitMix64;
+
+    /// Any displacement the rows allow keeps the collapsed pole edge one point on the axis and
+    /// the tangent plane there horizontal, along the whole edge (not only at the sample points).
+    #[test]
+    fn pole_rows_keep_one_point_and_a_horizontal_tangent_plane() {
+        let cfg = case_configs(None).pop().unwrap();
+        let (body, rows) = build(&cfg, Variant::Rect, 4).unwrap();
+        let ndof = body.model.num_dofs();
+        let elim = ConstraintElimination::new(ndof, &rows).unwrap();
+        let mut rng = SplitMix64(7);
+        let q: Vec<f64> = (0..elim.num_reduced())
+            .map(|_| rng.next_f64() - 0.5)
+            .collect();
+        let u = elim.expand_homogeneous(&q);
+        let comp = |c: usize| -> Vec<f64> { (0..ndof / 3).map(|a| u[3 * a + c]).collect() };
+        let (ux, uy, uz) = (comp(0), comp(1), comp(2));
+        let basis = body.basis();
+        let uz_pole = evaluate(basis, &uz, &Vec2::new(0.0, 0.0)).unwrap().0;
+        let (mut worst, mut free_slope) = (0.0f64, 0.0f64);
+        let q_max = FRAC_PI_2 * RADIUS;
+        for k in 0..97 {
+            let p = Vec2::new(0.0, q_max * (k as f64 + 0.31) / 97.0);
+            let (vx, gx, _) = evaluate(basis, &ux, &p).unwrap();
+            let (vy, _, _) = evaluate(basis, &uy, &p).unwrap();
+            let (vz, gz, _) = evaluate(basis, &uz, &p).unwrap();
+            worst = worst
+                .max(vx.abs())
+                .max(vy.abs())
+                .max((vz - uz_pole).abs())
+                .max(gz[0].abs());
+            free_slope = free_slope.max(gx[0].abs());
+        }
+        assert!(worst < 1e-12, "pole residual {worst:e}");
+        // The horizontal slope stays free (the condition is not a clamp).
+        assert!(free_slope > 1e-3, "u_x slope at the pole {free_slope:e}");
+    }
 }

@@ -9,9 +9,9 @@ use crate::error::{Error, Result};
 use crate::mesh::Mesh;
 use crate::mesh::generate::{self, Diagonal, TriangleSplit};
 use crate::quadrature::Rule;
-use crate::shell::ShellMaterial;
 use crate::shell::geometry::{self, SurfaceMap};
 use crate::shell::model::ShellModel;
+use crate::shell::{MembraneLaw, ShellMaterial};
 use crate::study::basis::{BasisKind, Built, Config};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -267,7 +267,8 @@ impl BasisSpec {
     }
 }
 
-/// Elastic shell material: St. Venant-Kirchhoff with plane-stress resultants.
+/// Elastic shell material: plane-stress resultants, St. Venant-Kirchhoff unless
+/// `membrane_law` says `hencky` (logarithmic membrane strain, see [`MembraneLaw`]).
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct MaterialSpec {
@@ -280,6 +281,9 @@ pub struct MaterialSpec {
     /// Mass density ρ (per unit volume); needed by dynamics and self-weight only.
     #[serde(default)]
     pub density: Option<f64>,
+    /// `svk` (default, the paper's) or `hencky`.
+    #[serde(default)]
+    pub membrane_law: MembraneLaw,
 }
 
 impl MaterialSpec {
@@ -291,7 +295,10 @@ impl MaterialSpec {
                 "material: density = {r} must be positive and finite"
             )));
         }
-        ShellMaterial::new(self.young, self.poisson, self.thickness)
+        Ok(
+            ShellMaterial::new(self.young, self.poisson, self.thickness)?
+                .with_membrane_law(self.membrane_law),
+        )
     }
 }
 
@@ -400,5 +407,31 @@ mod tests {
         .unwrap()
         .to_string();
         assert!(e.contains("nz"), "{e}");
+    }
+
+    #[test]
+    fn membrane_law_key() {
+        let parse = |law: &str| {
+            serde_json::from_str::<MaterialSpec>(&format!(
+                r#"{{"young": 1.0, "poisson": 0.3, "thickness": 0.1, "membrane_law": "{law}"}}"#
+            ))
+        };
+        for (name, law) in [
+            ("svk", MembraneLaw::SaintVenantKirchhoff),
+            ("biot", MembraneLaw::Biot),
+            ("hencky", MembraneLaw::Hencky),
+        ] {
+            assert_eq!(parse(name).unwrap().build().unwrap().membrane_law(), law);
+            assert_eq!(name.parse::<MembraneLaw>().unwrap(), law);
+            assert_eq!(law.to_string(), name);
+        }
+        let e = parse("neo_hooke").err().unwrap().to_string();
+        assert!(e.contains("neo_hooke") && e.contains("hencky"), "{e}");
+        let e = "neo_hooke"
+            .parse::<MembraneLaw>()
+            .err()
+            .unwrap()
+            .to_string();
+        assert!(e.contains("neo_hooke") && e.contains("biot"), "{e}");
     }
 }

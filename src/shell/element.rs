@@ -39,7 +39,7 @@
 //! When `grads`, `hess`, `x` differ in length, or `f` is not 3k / `kmat` not (3k)² long.
 
 use super::kinematics::{RefPoint, SurfacePoint};
-use super::material::ShellMaterial;
+use super::material::{MembraneLaw, ShellMaterial};
 use nalgebra::{Matrix3, Vector3};
 
 type V3 = Vector3<f64>;
@@ -55,7 +55,7 @@ pub struct PointState {
     pub membrane_strain: V3,
     /// Cartesian bending strain [κ11, κ22, 2κ12] (1/L).
     pub bending_strain: V3,
-    /// n = h C ε (force/L).
+    /// n = ∂W_m/∂ε, h C ε for St. Venant-Kirchhoff (force/L).
     pub resultants: V3,
     /// m = h³/12 C κ (force).
     pub moments: V3,
@@ -78,14 +78,14 @@ pub fn point_state(
     let cur = SurfacePoint::from_control_points(grads, hess, x);
     let eps = rp.membrane_strain(&cur);
     let kap = rp.bending_strain(&cur);
-    let n = mat.membrane_resultants(&eps);
+    let (wm, n, _) = mat.membrane_response(&eps);
     let m = mat.bending_moments(&kap);
     PointState {
         membrane_strain: eps,
         bending_strain: kap,
         resultants: n,
         moments: m,
-        energy_density: 0.5 * (n.dot(&eps) + m.dot(&kap)),
+        energy_density: wm + 0.5 * m.dot(&kap),
         da: rp.da(),
         normal: cur.n,
     }
@@ -179,12 +179,23 @@ impl Stress {
         let q = rp.voigt_transform();
         let ct = q.transpose() * mat.plane_stress() * q;
         let h = mat.thickness();
-        let cm = h * ct;
         let cb = (h * h * h / 12.0) * ct;
         let em = rp.membrane_packed(&cur);
         let eb = rp.bending_packed(&cur);
-        let sm = cm * em;
         let sb = cb * eb;
+        // The membrane law in packed covariant form: ε = Q e_m, so ∂W/∂e_m = Qᵀ n and
+        // ∂²W/∂e_m² = Qᵀ (∂n/∂ε) Q.
+        let (sm, cm, wm) = match mat.membrane_law() {
+            MembraneLaw::SaintVenantKirchhoff => {
+                let cm = h * ct;
+                let sm = cm * em;
+                (sm, cm, 0.5 * sm.dot(&em))
+            }
+            MembraneLaw::Hencky | MembraneLaw::Biot => {
+                let (wm, n, dn) = mat.membrane_response(&(q * em));
+                (q.transpose() * n, q.transpose() * dn * q, wm)
+            }
+        };
         let n = cur.n;
         let pj = (M3::identity() - n * n.transpose()) / cur.jac;
         Stress {
@@ -194,7 +205,7 @@ impl Stress {
             cm,
             cb,
             pj,
-            w: 0.5 * (sm.dot(&em) + sb.dot(&eb)),
+            w: wm + 0.5 * sb.dot(&eb),
         }
     }
 }
@@ -478,8 +489,14 @@ mod tests {
         out
     }
 
-    fn thicknesses() -> [ShellMaterial; 3] {
-        [0.05, 1.0, 6.0].map(|h| ShellMaterial::new(7.0, 0.3, h).unwrap())
+    /// Three thicknesses with St. Venant-Kirchhoff, two each with the Hencky and Biot laws.
+    fn thicknesses() -> Vec<ShellMaterial> {
+        let mat = |h| ShellMaterial::new(7.0, 0.3, h).unwrap();
+        let mut out: Vec<ShellMaterial> = [0.05, 1.0, 6.0].map(mat).into();
+        for law in [MembraneLaw::Hencky, MembraneLaw::Biot] {
+            out.extend([0.05, 1.0].map(|h| mat(h).with_membrane_law(law)));
+        }
+        out
     }
 
     #[test]

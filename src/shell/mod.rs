@@ -25,4 +25,4 @@ pub use element::{
     point_force_tangent, point_state,
 };
 pub use kinematics::{RefPoint, SurfacePoint};
-pub use material::ShellMaterial;
+pub use material::{MembraneLaw, ShellMaterial};
