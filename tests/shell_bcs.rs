@@ -296,3 +296,163 @@ fn bad_boundary_input_is_a_clear_error() {
     let e = edge_symmetry_rows(basis, x0, &[0], [0.0, 0.0, 1.0], None, &pts).unwrap_err();
     assert!(e.to_string().contains("not symmetric"), "{e}");
 }
+
+/// A clamped cantilever strip (ν = 0, L = 4, width `b`, thickness `h`, `nx` × 1 elements) and
+/// the large-rotation end moment μ = 2π D / L, which rolls it into one full circle (R = D/μ).
+fn rollup_strip(
+    nx: usize,
+    b: f64,
+    h: f64,
+) -> (Body, Vec<ConstraintRow>, LargeRotationEdgeMoment, f64, f64) {
+    let l = 4.0;
+    let mesh = rectangle(nx, 1, 0.0, 0.0, l, b, Diagonal::Slash).unwrap();
+    let e = 1.2e4;
+    let body = body(mesh, &plane(), e, 0.0, h);
+    let d = e * h * h * h / 12.0;
+    let basis = body.basis();
+    let m = basis.mesh();
+    let pts = EdgePoints::for_basis(basis);
+    let rows = edge_clamped_rows(basis, &body.model.x0, &[tag(m, "left")], &pts).unwrap();
+    let mu = 2.0 * std::f64::consts::PI * d / l;
+    let em = LargeRotationEdgeMoment::new(basis, &body.model.x0, &[tag(m, "right")], &|_, _| mu, 4)
+        .unwrap();
+    (body, rows, em, l, mu)
+}
+
+/// Force = −∇ of the load potential and stiffness = ∇ of the force (central differences), at a
+/// strongly rotated configuration; at the reference it is the linearised moment.
+#[test]
+fn large_rotation_edge_moment_is_conservative_with_exact_stiffness() {
+    let (body, _, mut em, l, mu) = rollup_strip(3, 0.5, 0.05);
+    let n = body.model.num_dofs();
+    // Bend the strip into an arc of 1.3 rad plus a small twist: x ↦ (R sin(x/R), y, R cos(x/R) − R).
+    let r = l / 1.3;
+    let x: Vec<[f64; 3]> = body
+        .model
+        .x0
+        .iter()
+        .map(|p| {
+            let t = p[0] / r;
+            [r * t.sin(), p[1], r * (t.cos() - 1.0) + 0.05 * p[0] * p[1]]
+        })
+        .collect();
+    let theta = em.angles(&x).unwrap();
+    assert!(theta.iter().all(|t| (*t - 1.3).abs() < 0.2), "{theta:?}");
+    let mut f = vec![0.0; n];
+    em.add_force(&x, 1.0, &mut f).unwrap();
+    let mut k = vec![0.0; n * n];
+    em.add_stiffness(&x, 1.0, &mut |i, j, v| {
+        k[i * n + j] += v;
+        Ok(())
+    })
+    .unwrap();
+    let step = 1e-6;
+    let (mut ef, mut ek, mut fmax, mut kmax) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
+    for j in 0..n {
+        let mut xp = x.clone();
+        let mut xm = x.clone();
+        xp[j / 3][j % 3] += step;
+        xm[j / 3][j % 3] -= step;
+        let dv = (em.potential(&xp).unwrap() - em.potential(&xm).unwrap()) / (2.0 * step);
+        ef = ef.max((f[j] + dv).abs());
+        fmax = fmax.max(f[j].abs());
+        let (mut fp, mut fm) = (vec![0.0; n], vec![0.0; n]);
+        em.add_force(&xp, 1.0, &mut fp).unwrap();
+        em.add_force(&xm, 1.0, &mut fm).unwrap();
+        for i in 0..n {
+            let d = (fp[i] - fm[i]) / (2.0 * step);
+            ek = ek.max((k[i * n + j] - d).abs());
+            kmax = kmax.max(d.abs());
+        }
+    }
+    assert!(
+        ef <= 1e-7 * fmax,
+        "force vs FD of potential: {ef:e} (max {fmax:e})"
+    );
+    assert!(
+        ek <= 1e-6 * kmax,
+        "stiffness vs FD of force: {ek:e} (max {kmax:e})"
+    );
+    for i in 0..n {
+        for j in 0..i {
+            assert!((k[i * n + j] - k[j * n + i]).abs() <= 1e-12 * kmax);
+        }
+    }
+    // Small rotation: the linearised moment.
+    let basis = body.basis();
+    assert!(
+        em.angles(&body.model.x0)
+            .unwrap()
+            .iter()
+            .all(|t| t.abs() < 1e-14)
+    );
+    let mut lin = vec![0.0; n];
+    let right = tag(basis.mesh(), "right");
+    add_edge_moment(basis, &body.model.x0, &[right], &|_, _| mu, 4, &mut lin).unwrap();
+    let mut f0 = vec![0.0; n];
+    em.add_force(&body.model.x0, 1.0, &mut f0).unwrap();
+    let lmax = lin.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    for i in 0..n {
+        assert!(
+            (f0[i] - lin[i]).abs() <= 1e-12 * lmax,
+            "{i}: {} vs {}",
+            f0[i],
+            lin[i]
+        );
+    }
+}
+
+/// Max position error / L of the rolled strip against the circle x = R sin(s/R),
+/// z = −R (1 − cos(s/R)), R = L / (2π λ), at the load levels `targets`.
+fn rollup_errors(nx: usize, targets: &[f64]) -> Vec<f64> {
+    targets.iter().map(|&t| rollup_error(nx, t)).collect()
+}
+
+/// Max position error / L of the rolled strip at the load level `target` (path 0 → target).
+fn rollup_error(nx: usize, target: f64) -> f64 {
+    let (body, rows, em, l, _) = rollup_strip(nx, 2.0, 0.05);
+    let mut sys = ShellStatic::new(&body.model, &rows, vec![0.0; body.model.num_dofs()]).unwrap();
+    sys.edge_moment = Some(em);
+    let stepping = LoadStepping {
+        initial_increment: 0.05,
+        max_increment: 0.05,
+        lambda_end: target,
+        ..Default::default()
+    };
+    let pts = stepping
+        .run(&mut sys, &NewtonParams::default(), |_| {
+            std::ops::ControlFlow::Continue(())
+        })
+        .map_err(|e| format!("{} at λ = {}", e.reason, e.last_converged.lambda))
+        .unwrap();
+    let p = pts.last().unwrap();
+    assert!((p.lambda - target).abs() < 1e-9, "λ = {}", p.lambda);
+    let x = sys.positions(&p.u);
+    let r = l / (2.0 * std::f64::consts::PI * target);
+    let mut worst = 0.0f64;
+    for s in [0.5, 1.7, 2.9, l] {
+        for y in [0.3, 1.0, 1.7] {
+            let u = body.displacement(&x, &Vec2::new(s, y)).unwrap();
+            let want = [r * (s / r).sin() - s, 0.0, -r * (1.0 - (s / r).cos())];
+            let err = (0..3).map(|k| (u[k] - want[k]).abs()).fold(0.0, f64::max);
+            worst = worst.max(err / l);
+        }
+    }
+    worst
+}
+
+/// The classic roll-up: the end moment μ = 2π D/L bends a clamped strip into a circle of radius
+/// R = D/μ (pure bending, ν = 0); half the moment gives a half circle. The discrete answer
+/// converges to the circle, slowly: quadratic rotation-free elements lock in membrane on
+/// inextensible large bending (the error grows as h/L falls; see docs/paper/README.md).
+#[test]
+fn cantilever_rolls_up_into_a_circle_under_a_large_rotation_end_moment() {
+    let e8 = rollup_errors(8, &[0.5]);
+    let e16 = rollup_errors(16, &[0.5, 1.0]);
+    eprintln!(
+        "roll-up, position error / L: half circle {:.2e} (8 elements), {:.2e} (16); full circle {:.2e} (16)",
+        e8[0], e16[0], e16[1]
+    );
+    assert!(e16[0] < e8[0] / 2.5, "no convergence: {e8:?} {e16:?}");
+    assert!(e16[0] < 0.025 && e16[1] < 0.06, "{e16:?}");
+}

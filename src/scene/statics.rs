@@ -120,9 +120,16 @@ pub enum LoadSpec {
     Point { point: [f64; 2], force: [f64; 3] },
     /// A uniform force per unit reference length on tagged edges.
     EdgeTraction { edges: Vec<String>, force: [f64; 3] },
-    /// A uniform moment per unit reference length about the edge tangent (linearised: see
-    /// `shell::loads::add_edge_moment` for the sign).
-    EdgeMoment { edges: Vec<String>, moment: f64 },
+    /// A uniform moment per unit reference length about the edge tangent (sign: see
+    /// `shell::loads::add_edge_moment`). Linearised (small rotation) unless `large_rotation` is
+    /// true: then it stays a moment about the reference edge tangent at any rotation
+    /// (`shell::loads::LargeRotationEdgeMoment`, e.g. a strip rolled up into a circle).
+    EdgeMoment {
+        edges: Vec<String>,
+        moment: f64,
+        #[serde(default)]
+        large_rotation: bool,
+    },
 }
 
 /// The path-following driver (fields of `solver::LoadStepping` / `solver::ArcLength`).
@@ -278,18 +285,24 @@ fn constraint_rows(body: &Body, specs: &[ConstraintSpec]) -> Result<Vec<Constrai
     Ok(rows)
 }
 
-/// Reference load vector (full DOF space) and the follower pressure per unit λ.
-fn load_vector(
-    body: &Body,
-    material: &MaterialSpec,
-    loads: &[LoadSpec],
-) -> Result<(Vec<f64>, f64)> {
+/// The loads of a scene per unit λ: dead load vector (full DOF space), follower pressure and
+/// large-rotation edge moments.
+struct SceneLoads {
+    f: Vec<f64>,
+    follower: f64,
+    moment: Option<crate::shell::loads::LargeRotationEdgeMoment>,
+}
+
+/// Reference load vector (full DOF space), the follower pressure per unit λ and the
+/// large-rotation edge moments (all edges with `large_rotation` merged).
+fn load_vector(body: &Body, material: &MaterialSpec, loads: &[LoadSpec]) -> Result<SceneLoads> {
     use crate::shell::loads;
     let model = &body.model;
     let basis = body.basis();
     let table = &model.table;
     let mut f = vec![0.0; model.num_dofs()];
     let mut follower = 0.0;
+    let mut moment_load: Option<loads::LargeRotationEdgeMoment> = None;
     let add = |f: &mut Vec<f64>, g: Vec<f64>| f.iter_mut().zip(g).for_each(|(a, b)| *a += b);
     // Gauss points per polynomial piece of an edge for tractions and moments.
     const EDGE_POINTS: usize = 4;
@@ -333,17 +346,44 @@ fn load_vector(
                 let force = *force;
                 loads::add_edge_traction(basis, &model.x0, &t, &|_, _| force, EDGE_POINTS, &mut f)?;
             }
-            LoadSpec::EdgeMoment { edges, moment } => {
+            LoadSpec::EdgeMoment {
+                edges,
+                moment,
+                large_rotation,
+            } => {
                 let t = tag_ids(body, edges, "edge_moment")?;
                 let m = *moment;
-                loads::add_edge_moment(basis, &model.x0, &t, &|_, _| m, EDGE_POINTS, &mut f)?;
+                if !m.is_finite() {
+                    return Err(Error::Input(format!(
+                        "loads: edge moment {m} is not finite"
+                    )));
+                }
+                if *large_rotation {
+                    let em = loads::LargeRotationEdgeMoment::new(
+                        basis,
+                        &model.x0,
+                        &t,
+                        &|_, _| m,
+                        EDGE_POINTS,
+                    )?;
+                    match &mut moment_load {
+                        Some(all) => all.extend(em),
+                        None => moment_load = Some(em),
+                    }
+                } else {
+                    loads::add_edge_moment(basis, &model.x0, &t, &|_, _| m, EDGE_POINTS, &mut f)?;
+                }
             }
         }
         if !f.iter().all(|v| v.is_finite()) || !follower.is_finite() {
             return Err(Error::Input(format!("loads: non-finite value in {l:?}")));
         }
     }
-    Ok((f, follower))
+    Ok(SceneLoads {
+        f,
+        follower,
+        moment: moment_load,
+    })
 }
 
 /// Precomputed probe data: basis at the point and the reference geometry there.
@@ -466,8 +506,12 @@ pub fn run_from(
     )?;
     let t_build = t_start.elapsed();
     let rows = constraint_rows(&body, &scene.constraints)?;
-    let (f_ref, follower) = load_vector(&body, &scene.material, &scene.loads)?;
-    if f_ref.iter().all(|v| *v == 0.0) && follower == 0.0 {
+    let SceneLoads {
+        f: f_ref,
+        follower,
+        moment,
+    } = load_vector(&body, &scene.material, &scene.loads)?;
+    if f_ref.iter().all(|v| *v == 0.0) && follower == 0.0 && moment.is_none() {
         return Err(Error::Input("loads: the scene applies no load".into()));
     }
     let probes: Vec<ProbeAt> = scene
@@ -477,6 +521,7 @@ pub fn run_from(
         .collect::<Result<_>>()?;
     let mut sys = ShellStatic::new(&body.model, &rows, f_ref)?;
     sys.follower_pressure = follower;
+    sys.edge_moment = moment;
     let check_rigid = check_no_rigid_modes(&mut sys);
     check_rigid?;
 

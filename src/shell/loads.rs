@@ -23,6 +23,7 @@ use crate::constraints::edge_pieces;
 use crate::constraints::shell::{RefFrame, eval_at_point};
 use crate::error::{Error, Result};
 use crate::geom::Vec2;
+use nalgebra::{Matrix3, Vector3};
 
 type V3 = [f64; 3];
 
@@ -180,23 +181,8 @@ pub fn add_edge_moment(
             )));
         }
         let fr = &q.frame;
-        // Outward conormal c: in the tangent plane, ⊥ to the edge, pointing out of the domain.
-        let t = fr.along(&q.tangent);
         let n = fr.n;
-        let mut c = [
-            t[1] * n[2] - t[2] * n[1],
-            t[2] * n[0] - t[0] * n[2],
-            t[0] * n[1] - t[1] * n[0],
-        ];
-        // Orientation: compare with the image of an inward parametric step.
-        let tri = mesh.locate_closed(&q.p)?;
-        let [pa, pb, pc] = mesh.triangle_points(tri);
-        let inward = fr.along(&((pa + pb + pc) / 3.0 - q.p));
-        if c[0] * inward[0] + c[1] * inward[1] + c[2] * inward[2] > 0.0 {
-            c = [-c[0], -c[1], -c[2]];
-        }
-        let cn = (c[0] * c[0] + c[1] * c[1] + c[2] * c[2]).sqrt();
-        let c = [c[0] / cn, c[1] / cn, c[2] / cn];
+        let c = outward_conormal(mesh, q)?;
         // ∂/∂c = (A^α · c) ∂/∂ξ^α with the contravariant basis A^α = G^{αβ} A_β.
         let g11 = fr.a1.iter().map(|v| v * v).sum::<f64>();
         let g22 = fr.a2.iter().map(|v| v * v).sum::<f64>();
@@ -214,6 +200,236 @@ pub fn add_edge_moment(
         }
         Ok(())
     })
+}
+
+/// The outward unit conormal c at an edge point: in the reference tangent plane, ⊥ to the edge,
+/// pointing out of the domain.
+fn outward_conormal(mesh: &crate::mesh::Mesh, q: &EdgeQp) -> Result<V3> {
+    let fr = &q.frame;
+    let t = fr.along(&q.tangent);
+    let n = fr.n;
+    let mut c = cross(&t, &n);
+    // Orientation: compare with the image of an inward parametric step.
+    let tri = mesh.locate_closed(&q.p)?;
+    let [pa, pb, pc] = mesh.triangle_points(tri);
+    let inward = fr.along(&((pa + pb + pc) / 3.0 - q.p));
+    if c[0] * inward[0] + c[1] * inward[1] + c[2] * inward[2] > 0.0 {
+        c = [-c[0], -c[1], -c[2]];
+    }
+    let cn = (c[0] * c[0] + c[1] * c[1] + c[2] * c[2]).sqrt();
+    Ok([c[0] / cn, c[1] / cn, c[2] / cn])
+}
+
+fn cross(a: &V3, b: &V3) -> V3 {
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
+}
+
+/// One quadrature point of a [`LargeRotationEdgeMoment`].
+#[derive(Clone, Debug)]
+struct MomentPoint {
+    nodes: Vec<u32>,
+    grad: Vec<[f64; 2]>,
+    /// μ dS (moment times the reference length weight).
+    weight: f64,
+    /// Reference unit normal N and outward conormal c (the rotation axis is T = N × c).
+    n0: Vector3<f64>,
+    c0: Vector3<f64>,
+    /// Angle of the last evaluation (branch of atan2 to stay on).
+    theta: f64,
+}
+
+/// An edge moment μ per unit reference length that stays a moment at large rotation: the load
+/// potential is −∫ μ θ dS, θ the rotation angle of the current normal n about the reference edge
+/// tangent T, θ = atan2(n·c, n·N) (c the reference outward conormal, N the reference normal; the
+/// same sign as [`add_edge_moment`], to which it reduces at small rotation). The load is
+/// conservative; its force is μ ∂θ/∂x and its load stiffness μ ∂²θ/∂x² (symmetric, exact).
+/// θ is continued past ±π by choosing, at every evaluation, the branch nearest the previous one
+/// (so a cantilever can roll up into a full circle, θ = 2π at its tip), which assumes that one
+/// Newton correction rotates the normal by less than π.
+#[derive(Clone, Debug)]
+pub struct LargeRotationEdgeMoment {
+    points: Vec<MomentPoint>,
+}
+
+/// (θ gradient w.r.t. every function's control point, per function), plus the point data needed
+/// for the Hessian.
+struct MomentKinematics {
+    s: Vec<Matrix3<f64>>,
+    /// w = (P/J) ∂θ/∂n, ∂θ/∂x_a = s_aᵀ w.
+    w: Vector3<f64>,
+    /// ∂²θ/∂ã3² (ã3 = a1 × a2).
+    h: Matrix3<f64>,
+}
+
+impl LargeRotationEdgeMoment {
+    /// Quadrature points (`points` Gauss points per polynomial piece) on the edges with `tags`,
+    /// moment `moment(p, X)` per unit reference length.
+    pub fn new(
+        basis: &dyn Basis,
+        x0: &[[f64; 3]],
+        tags: &[u32],
+        moment: &dyn Fn(&Vec2, &V3) -> f64,
+        points: usize,
+    ) -> Result<LargeRotationEdgeMoment> {
+        let mesh = basis.mesh();
+        let mut out = Vec::new();
+        for_each_edge_qp(basis, x0, tags, points, &mut |q| {
+            let mu = moment(&q.p, &q.frame.x);
+            if !mu.is_finite() {
+                return Err(Error::Input(format!(
+                    "edge moment {mu} at ({}, {}) is not finite",
+                    q.p.x, q.p.y
+                )));
+            }
+            let c = outward_conormal(mesh, q)?;
+            out.push(MomentPoint {
+                nodes: q.bp.nodes.clone(),
+                grad: q.bp.grad.clone(),
+                weight: mu * q.ds,
+                n0: Vector3::from(q.frame.n),
+                c0: Vector3::from(c),
+                theta: 0.0,
+            });
+            Ok(())
+        })?;
+        Ok(LargeRotationEdgeMoment { points: out })
+    }
+
+    /// Adds the points of `other` (moments on further edges).
+    pub fn extend(&mut self, other: LargeRotationEdgeMoment) {
+        self.points.extend(other.points);
+    }
+
+    /// Number of quadrature points.
+    pub fn num_points(&self) -> usize {
+        self.points.len()
+    }
+
+    /// θ at every point for control points `x` (branch-continued), without changing the state.
+    fn kinematics(
+        mp: &MomentPoint,
+        x: &[[f64; 3]],
+        hessian: bool,
+    ) -> Result<(f64, MomentKinematics)> {
+        let (mut a1, mut a2) = (Vector3::zeros(), Vector3::zeros());
+        for (i, &a) in mp.nodes.iter().enumerate() {
+            let p = Vector3::from(x[a as usize]);
+            a1 += mp.grad[i][0] * p;
+            a2 += mp.grad[i][1] * p;
+        }
+        let a3 = a1.cross(&a2);
+        let jac = a3.norm();
+        if !(jac.is_finite() && jac > 0.0) {
+            return Err(Error::Input(
+                "edge moment: the surface has collapsed at an edge point".into(),
+            ));
+        }
+        let n = a3 / jac;
+        let (y, z) = (n.dot(&mp.c0), n.dot(&mp.n0));
+        let r2 = y * y + z * z;
+        if r2 < 1e-24 {
+            return Err(Error::Input(
+                "edge moment: the normal has turned onto the rotation axis".into(),
+            ));
+        }
+        let mut theta = y.atan2(z);
+        let two_pi = 2.0 * std::f64::consts::PI;
+        theta += two_pi * ((mp.theta - theta) / two_pi).round();
+        // ∂θ/∂n and ∂²θ/∂n².
+        let g = (z * mp.c0 - y * mp.n0) / r2;
+        let pj = (Matrix3::identity() - n * n.transpose()) / jac;
+        let w = pj * g;
+        let s: Vec<Matrix3<f64>> = mp
+            .grad
+            .iter()
+            .map(|gr| gr[1] * skew(&a1) - gr[0] * skew(&a2))
+            .collect();
+        let h = if hessian {
+            let gn = (mp.c0 * mp.n0.transpose() - mp.n0 * mp.c0.transpose()) / r2
+                - 2.0 * (z * mp.c0 - y * mp.n0) * (y * mp.c0 + z * mp.n0).transpose() / (r2 * r2);
+            // Hessian of g·n(ã3) for fixed g (as in the element kernel), plus the chain term.
+            let gdn = g.dot(&n);
+            let hg = -(g * n.transpose()
+                + n * g.transpose()
+                + gdn * (Matrix3::identity() - 3.0 * n * n.transpose()))
+                / (jac * jac);
+            pj * gn * pj + hg
+        } else {
+            Matrix3::zeros()
+        };
+        Ok((theta, MomentKinematics { s, w, h }))
+    }
+
+    /// Rotation angle θ at every point (for output and tests).
+    pub fn angles(&self, x: &[[f64; 3]]) -> Result<Vec<f64>> {
+        self.points
+            .iter()
+            .map(|mp| Ok(Self::kinematics(mp, x, false)?.0))
+            .collect()
+    }
+
+    /// Load potential −Σ μ θ dS at `x` (continues the branch of θ).
+    pub fn potential(&mut self, x: &[[f64; 3]]) -> Result<f64> {
+        let mut v = 0.0;
+        for mp in &mut self.points {
+            let (theta, _) = Self::kinematics(mp, x, false)?;
+            mp.theta = theta;
+            v -= mp.weight * theta;
+        }
+        Ok(v)
+    }
+
+    /// `f += scale · μ ∂θ/∂x` (the external force; continues the branch of θ).
+    pub fn add_force(&mut self, x: &[[f64; 3]], scale: f64, f: &mut [f64]) -> Result<()> {
+        for mp in &mut self.points {
+            let (theta, k) = Self::kinematics(mp, x, false)?;
+            mp.theta = theta;
+            for (i, &a) in mp.nodes.iter().enumerate() {
+                let fa = k.s[i].tr_mul(&k.w) * (scale * mp.weight);
+                for j in 0..3 {
+                    f[3 * a as usize + j] += fa[j];
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Calls `add(row, col, v)` with `scale · μ ∂²θ/∂x²` (full DOF indices, both triangles).
+    pub fn add_stiffness(
+        &self,
+        x: &[[f64; 3]],
+        scale: f64,
+        add: &mut dyn FnMut(usize, usize, f64) -> Result<()>,
+    ) -> Result<()> {
+        for mp in &self.points {
+            let (_, k) = Self::kinematics(mp, x, true)?;
+            let wx = skew(&k.w).transpose();
+            let sc = scale * mp.weight;
+            for (ia, &a) in mp.nodes.iter().enumerate() {
+                let hs = k.h * k.s[ia];
+                for (ib, &b) in mp.nodes.iter().enumerate() {
+                    let (ga, gb) = (mp.grad[ia], mp.grad[ib]);
+                    let gam = ga[0] * gb[1] - ga[1] * gb[0];
+                    let kab = (k.s[ib].tr_mul(&hs)).transpose() + gam * wx;
+                    for i in 0..3 {
+                        for j in 0..3 {
+                            add(3 * a as usize + i, 3 * b as usize + j, sc * kab[(i, j)])?;
+                        }
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The cross-product matrix: `skew(v) u = v × u`.
+fn skew(v: &Vector3<f64>) -> Matrix3<f64> {
+    Matrix3::new(0.0, -v.z, v.y, v.z, 0.0, -v.x, -v.y, v.x, 0.0)
 }
 
 /// A force `p` per unit reference area (N/m²), fixed in space: `f_a = ∫ N_a p dA₀`.

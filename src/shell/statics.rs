@@ -2,9 +2,11 @@
 //! (`u = T ũ + u_p`), a reference load scaled by the load factor λ, and the tangent analysed
 //! symbolically once and refactorized numerically at every Newton iteration.
 //!
-//! Residual `r(ũ, λ) = Tᵀ (f_int(X + T ũ + u_p) − λ f_ref)`; dead loads only (follower pressure
-//! is not implemented yet).
+//! Residual `r(ũ, λ) = Tᵀ (f_int(X + T ũ + u_p) − λ f_ref(x))`: dead loads, plus optional
+//! configuration-dependent ones per unit λ (follower pressure, large-rotation edge moments) with
+//! their load stiffness in the tangent.
 
+use super::loads::LargeRotationEdgeMoment;
 use super::model::ShellModel;
 use crate::error::Result;
 use crate::linalg::{Assembler, ConstraintElimination, ConstraintRow, SpdSolver};
@@ -43,6 +45,8 @@ pub struct ShellStatic<'a> {
     pub f_ref: Vec<f64>,
     /// Follower pressure per unit λ (added to the reference load along the current normal).
     pub follower_pressure: f64,
+    /// Edge moments per unit λ that stay moments at large rotation.
+    pub edge_moment: Option<LargeRotationEdgeMoment>,
     asm: Assembler,
     solver: Option<SpdSolver>,
     x: Vec<[f64; 3]>,
@@ -63,6 +67,7 @@ impl<'a> ShellStatic<'a> {
             elim,
             f_ref,
             follower_pressure: 0.0,
+            edge_moment: None,
             asm: Assembler::new(model.pattern().clone()),
             solver: None,
             x: model.x0.clone(),
@@ -112,6 +117,9 @@ impl StaticSystem for ShellStatic<'_> {
                 *fi -= lambda * fr;
             }
         }
+        if let Some(em) = &mut self.edge_moment {
+            em.add_force(&self.x, -lambda, &mut self.f)?;
+        }
         let red = self.elim.reduce_vector(&self.f);
         r.copy_from_slice(&red);
         self.times.assembly += t0.elapsed();
@@ -127,6 +135,12 @@ impl StaticSystem for ShellStatic<'_> {
                 .follower_pressure(&self.x, self.follower_pressure);
             f.iter_mut().zip(&fp).for_each(|(a, b)| *a += b);
         }
+        if self.edge_moment.is_some() {
+            self.set_positions(u);
+            if let Some(em) = &mut self.edge_moment {
+                em.add_force(&self.x, 1.0, &mut f)?;
+            }
+        }
         let red = self.elim.reduce_vector(&f);
         out.copy_from_slice(&red);
         Ok(())
@@ -139,6 +153,10 @@ impl StaticSystem for ShellStatic<'_> {
         self.model
             .tangent_with_pressure(&self.x, p, &mut self.asm, &mut f)?;
         self.f = f;
+        if let Some(em) = &self.edge_moment {
+            let asm = &mut self.asm;
+            em.add_stiffness(&self.x, -lambda, &mut |i, j, v| asm.add_entry(i, j, v))?;
+        }
         let kr = self.elim.reduce_matrix(self.asm.matrix())?;
         self.times.assembly += t0.elapsed();
         let t1 = Instant::now();
