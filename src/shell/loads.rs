@@ -173,13 +173,7 @@ pub fn add_edge_moment(
     check_len(basis, f)?;
     let mesh = basis.mesh();
     for_each_edge_qp(basis, x0, tags, points, &mut |q| {
-        let mu = moment(&q.p, &q.frame.x);
-        if !mu.is_finite() {
-            return Err(Error::Input(format!(
-                "edge moment {mu} at ({}, {}) is not finite",
-                q.p.x, q.p.y
-            )));
-        }
+        let mu = moment_at(moment, q)?;
         let fr = &q.frame;
         let n = fr.n;
         let c = outward_conormal(mesh, q)?;
@@ -200,6 +194,18 @@ pub fn add_edge_moment(
         }
         Ok(())
     })
+}
+
+/// The moment per unit length at an edge point; an error naming the point if not finite.
+fn moment_at(moment: &dyn Fn(&Vec2, &V3) -> f64, q: &EdgeQp) -> Result<f64> {
+    let mu = moment(&q.p, &q.frame.x);
+    if !mu.is_finite() {
+        return Err(Error::Input(format!(
+            "edge moment {mu} at ({}, {}) is not finite",
+            q.p.x, q.p.y
+        )));
+    }
+    Ok(mu)
 }
 
 /// The outward unit conormal c at an edge point: in the reference tangent plane, ⊥ to the edge,
@@ -278,13 +284,7 @@ impl LargeRotationEdgeMoment {
         let mesh = basis.mesh();
         let mut out = Vec::new();
         for_each_edge_qp(basis, x0, tags, points, &mut |q| {
-            let mu = moment(&q.p, &q.frame.x);
-            if !mu.is_finite() {
-                return Err(Error::Input(format!(
-                    "edge moment {mu} at ({}, {}) is not finite",
-                    q.p.x, q.p.y
-                )));
-            }
+            let mu = moment_at(moment, q)?;
             let c = outward_conormal(mesh, q)?;
             out.push(MomentPoint {
                 nodes: q.bp.nodes.clone(),
