@@ -353,11 +353,6 @@ fn load_vector(body: &Body, material: &MaterialSpec, loads: &[LoadSpec]) -> Resu
             } => {
                 let t = tag_ids(body, edges, "edge_moment")?;
                 let m = *moment;
-                if !m.is_finite() {
-                    return Err(Error::Input(format!(
-                        "loads: edge moment {m} is not finite"
-                    )));
-                }
                 if *large_rotation {
                     let em = loads::LargeRotationEdgeMoment::new(
                         basis,

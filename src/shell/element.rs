@@ -212,7 +212,7 @@ impl Stress {
 
 /// The cross-product matrix of v: `skew(v) u = v × u`.
 #[inline]
-fn skew(v: &V3) -> M3 {
+pub(crate) fn skew(v: &V3) -> M3 {
     M3::new(0.0, -v.z, v.y, v.z, 0.0, -v.x, -v.y, v.x, 0.0)
 }
 

@@ -17,6 +17,7 @@
 //! Units: the caller's, consistent (forces N, lengths m in SI). For bases that cannot be
 //! evaluated on edges (RKDMS) the edge points are moved `1e-3 h` inside, as for the constraints.
 
+use super::element::skew;
 use super::model::ShellModel;
 use crate::basis::{Basis, BasisPoint};
 use crate::constraints::edge_pieces;
@@ -212,26 +213,16 @@ fn moment_at(moment: &dyn Fn(&Vec2, &V3) -> f64, q: &EdgeQp) -> Result<f64> {
 /// pointing out of the domain.
 fn outward_conormal(mesh: &crate::mesh::Mesh, q: &EdgeQp) -> Result<V3> {
     let fr = &q.frame;
-    let t = fr.along(&q.tangent);
-    let n = fr.n;
-    let mut c = cross(&t, &n);
+    let t = Vector3::from(fr.along(&q.tangent));
+    let mut c = t.cross(&Vector3::from(fr.n)).normalize();
     // Orientation: compare with the image of an inward parametric step.
     let tri = mesh.locate_closed(&q.p)?;
     let [pa, pb, pc] = mesh.triangle_points(tri);
-    let inward = fr.along(&((pa + pb + pc) / 3.0 - q.p));
-    if c[0] * inward[0] + c[1] * inward[1] + c[2] * inward[2] > 0.0 {
-        c = [-c[0], -c[1], -c[2]];
+    let inward = Vector3::from(fr.along(&((pa + pb + pc) / 3.0 - q.p)));
+    if c.dot(&inward) > 0.0 {
+        c = -c;
     }
-    let cn = (c[0] * c[0] + c[1] * c[1] + c[2] * c[2]).sqrt();
-    Ok([c[0] / cn, c[1] / cn, c[2] / cn])
-}
-
-fn cross(a: &V3, b: &V3) -> V3 {
-    [
-        a[1] * b[2] - a[2] * b[1],
-        a[2] * b[0] - a[0] * b[2],
-        a[0] * b[1] - a[1] * b[0],
-    ]
+    Ok(c.into())
 }
 
 /// One quadrature point of a [`LargeRotationEdgeMoment`].
@@ -261,8 +252,8 @@ pub struct LargeRotationEdgeMoment {
     points: Vec<MomentPoint>,
 }
 
-/// (θ gradient w.r.t. every function's control point, per function), plus the point data needed
-/// for the Hessian.
+/// Derivatives of θ at one point: ∂ã3/∂x_a = s_a per function, the gradient w and, when asked
+/// for, the Hessian h with respect to ã3 = a1 × a2.
 struct MomentKinematics {
     s: Vec<Matrix3<f64>>,
     /// w = (P/J) ∂θ/∂n, ∂θ/∂x_a = s_aᵀ w.
@@ -309,7 +300,8 @@ impl LargeRotationEdgeMoment {
         self.points.len()
     }
 
-    /// θ at every point for control points `x` (branch-continued), without changing the state.
+    /// θ at one point for control points `x` (on the branch nearest the point's last θ) and its
+    /// derivatives; does not change the stored branch.
     fn kinematics(
         mp: &MomentPoint,
         x: &[[f64; 3]],
@@ -425,11 +417,6 @@ impl LargeRotationEdgeMoment {
         }
         Ok(())
     }
-}
-
-/// The cross-product matrix: `skew(v) u = v × u`.
-fn skew(v: &Vector3<f64>) -> Matrix3<f64> {
-    Matrix3::new(0.0, -v.z, v.y, v.z, 0.0, -v.x, -v.y, v.x, 0.0)
 }
 
 /// A force `p` per unit reference area (N/m²), fixed in space: `f_a = ∫ N_a p dA₀`.

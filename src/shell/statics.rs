@@ -128,18 +128,17 @@ impl StaticSystem for ShellStatic<'_> {
     }
     fn load_vector(&mut self, u: &[f64], out: &mut [f64]) -> Result<()> {
         let mut f = self.f_ref.clone();
-        if self.follower_pressure != 0.0 {
+        if self.follower_pressure != 0.0 || self.edge_moment.is_some() {
             self.set_positions(u);
+        }
+        if self.follower_pressure != 0.0 {
             let fp = self
                 .model
                 .follower_pressure(&self.x, self.follower_pressure);
             f.iter_mut().zip(&fp).for_each(|(a, b)| *a += b);
         }
-        if self.edge_moment.is_some() {
-            self.set_positions(u);
-            if let Some(em) = &mut self.edge_moment {
-                em.add_force(&self.x, 1.0, &mut f)?;
-            }
+        if let Some(em) = &mut self.edge_moment {
+            em.add_force(&self.x, 1.0, &mut f)?;
         }
         let red = self.elim.reduce_vector(&f);
         out.copy_from_slice(&red);
