@@ -456,3 +456,82 @@ fn cantilever_rolls_up_into_a_circle_under_a_large_rotation_end_moment() {
     assert!(e16[0] < e8[0] / 2.5, "no convergence: {e8:?} {e16:?}");
     assert!(e16[0] < 0.025 && e16[1] < 0.06, "{e16:?}");
 }
+
+/// Diagnostic (ignored: about 10 s): why a narrow strip (b = 0.5) stops short of the full circle.
+/// At 84 % of the full-circle moment the softest mode of the tangent is out of plane (along y)
+/// and the moment's load stiffness has pushed it far below the internal stiffness alone: the
+/// strip is close to a lateral bifurcation. Run with
+/// `cargo test --release --test shell_bcs -- --ignored --nocapture narrow_strip`.
+#[test]
+#[ignore]
+fn narrow_strip_rollup_approaches_an_out_of_plane_bifurcation() {
+    use rkdms::linalg::{Assembler, sparse_to_dense};
+    let (body, rows, em, _, _) = rollup_strip(16, 0.5, 0.05);
+    let mut sys = ShellStatic::new(&body.model, &rows, vec![0.0; body.model.num_dofs()]).unwrap();
+    sys.edge_moment = Some(em);
+    let t = sparse_to_dense(sys.elim.t());
+    let n = body.model.num_dofs();
+    let mut lambda = 0.0;
+    let mut out = Vec::new();
+    for target in [0.5, 0.8, 0.84] {
+        let stepping = LoadStepping {
+            initial_increment: 0.02,
+            max_increment: 0.02,
+            lambda_end: target,
+            ..Default::default()
+        };
+        // Each target runs the path from λ = 0 (cheap at this size).
+        let pts = stepping
+            .run(&mut sys, &NewtonParams::default(), |_| {
+                std::ops::ControlFlow::Continue(())
+            })
+            .map_err(|e| e.reason.to_string())
+            .unwrap();
+        let p = pts.last().unwrap();
+        lambda = p.lambda;
+        let x = sys.positions(&p.u);
+        let mut asm = Assembler::new(body.model.pattern().clone());
+        let mut f = vec![0.0; n];
+        body.model.tangent(&x, &mut asm, &mut f).unwrap();
+        let kint = sparse_to_dense(asm.matrix());
+        let mut k = kint.clone();
+        sys.edge_moment
+            .as_ref()
+            .unwrap()
+            .add_stiffness(&x, -p.lambda, &mut |i, j, v| {
+                k[(i, j)] += v;
+                Ok(())
+            })
+            .unwrap();
+        let softest = |kk: &nalgebra::DMatrix<f64>| {
+            let eig = nalgebra::SymmetricEigen::new(t.transpose() * kk * &t);
+            let (imin, lmin) =
+                eig.eigenvalues
+                    .iter()
+                    .enumerate()
+                    .fold(
+                        (0, f64::INFINITY),
+                        |a, (i, &v)| if v < a.1 { (i, v) } else { a },
+                    );
+            let v = &t * eig.eigenvectors.column(imin);
+            let mut share = [0.0; 3];
+            for a in 0..n / 3 {
+                for i in 0..3 {
+                    share[i] += v[3 * a + i] * v[3 * a + i];
+                }
+            }
+            (lmin, share)
+        };
+        let (l_tot, share) = softest(&k);
+        let (l_int, _) = softest(&kint);
+        eprintln!(
+            "λ = {lambda:.2}: softest eigenvalue {l_tot:.3e} (internal tangent alone {l_int:.3e}), mode share x/y/z {:.3}/{:.3}/{:.3}",
+            share[0], share[1], share[2]
+        );
+        out.push((l_tot, l_int, share));
+    }
+    assert!((lambda - 0.84).abs() < 1e-9);
+    let (l_tot, l_int, share) = out[2];
+    assert!(share[1] > 0.9, "softest mode not out of plane: {share:?}");
+    assert!(l_tot < 0.5 * l_int && l_tot < 0.5 * out[1].0, "{out:?}");
+}
