@@ -88,6 +88,9 @@ enum Command {
         /// Repository root holding fmu/ and resources/ (default: the current directory).
         #[arg(long, default_value = ".")]
         root: PathBuf,
+        /// Ship the library with its debug information (default: stripped, about 5 MB).
+        #[arg(long)]
+        keep_debug: bool,
     },
     /// Benchmarks that print times and ratios.
     Bench {
@@ -256,7 +259,12 @@ fn main() -> ExitCode {
                     scene,
                 },
         } => bench_fmu(h, steps, reps, &scene),
-        Command::Fmu { out, library, root } => write_fmu(out, library, &root),
+        Command::Fmu {
+            out,
+            library,
+            root,
+            keep_debug,
+        } => write_fmu(out, library, &root, keep_debug),
         Command::Bench {
             what:
                 Bench::Dynamics {
@@ -533,9 +541,11 @@ fn write_fmu(
     out: Option<PathBuf>,
     library: Option<PathBuf>,
     root: &std::path::Path,
+    keep_debug: bool,
 ) -> rkdms::Result<()> {
     use rkdms::fmi::package::{PackageInputs, write_fmu};
     let mut inputs = PackageInputs::from_repo(root);
+    inputs.keep_debug = keep_debug;
     inputs.library = match library {
         Some(l) => l,
         None => std::env::current_exe()
@@ -582,7 +592,7 @@ fn bench_fmu(h: f64, steps: usize, reps: usize, scene: &std::path::Path) -> rkdm
         let mut m = build_model(&scene, &Overrides::default())?;
         let t0 = Instant::now();
         for _ in 0..steps {
-            m.advance(h)?;
+            m.advance(h, &Default::default())?;
             std::hint::black_box(m.outputs());
         }
         best_direct = best_direct.min(t0.elapsed().as_secs_f64());

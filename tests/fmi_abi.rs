@@ -61,7 +61,7 @@ fn fmu_equals_direct_model_bitwise_and_tolerates_jitter() {
     .unwrap();
     for i in 0..20 {
         assert_eq!(f.do_step(i as f64 * 0.05, 0.05), fmi2OK);
-        m.advance(0.05).unwrap();
+        m.advance(0.05, &Default::default()).unwrap();
     }
     let (s, y) = f.get_real(&outs());
     assert_eq!(s, fmi2OK);
@@ -94,7 +94,7 @@ fn fmu_equals_direct_model_bitwise_and_tolerates_jitter() {
     for n in 0..10 {
         let (t, t1) = (n as f64 * 0.1, (n + 1) as f64 * 0.1);
         assert_eq!(g.do_step(t, t1 - t), fmi2OK);
-        m2.advance(0.1).unwrap();
+        m2.advance(0.1, &Default::default()).unwrap();
     }
     let (_, y) = g.get_real(&[vr("D.z"), vr("reaction_A.z")]);
     // Jittered h snaps to the same 1 ms internal steps: bit-identical to exact 0.1 s steps.

@@ -5,6 +5,7 @@
 //!   constraint rows `G q = g`.
 //! * [`multibody`]: several shell bodies in one [`crate::integrator::DynamicSystem`] with gravity,
 //!   point loads, energies and joint reactions.
+//! * [`inputs`]: inputs over one step (continuous pivot trajectories, held or extrapolated forces).
 //! * [`simulation`]: the stepping API the CLI and the FMU use.
 //! * [`rigid`]: a rigid two-body reference (quaternion + hinge angle, RK4) for the stiff limit.
 //!
@@ -12,6 +13,7 @@
 //! (body k occupies `offset_k .. offset_k + 3 n_k`, DOF = offset + 3a + i).
 
 pub mod eliminated;
+pub mod inputs;
 pub mod joints;
 pub mod mass;
 pub mod multibody;

@@ -13,6 +13,7 @@
 //! Energies (J): kinetic `T = ½ vᵀ M v`, strain `U = W_int(q)`, gravitational
 //! `V = −f_gᵀ q` (= ∫ ρ h g z dA for gravity along −z). Point loads are external work and not in E.
 
+use super::inputs::Trajectory;
 use super::joints::{BodyPoint, ConstraintRows, Joint};
 use super::mass::MassMatrix;
 use crate::basis::table::BasisTable;
@@ -110,6 +111,12 @@ pub struct Multibody {
     n: usize,
     schur: Option<Schur>,
     pub times: Timings,
+    /// Ground positions prescribed over the current advance: (joint, trajectory), evaluated
+    /// at the time of each constraint evaluation.
+    ground_motion: Vec<(usize, Trajectory)>,
+    /// Point loads prescribed over the current advance: (load index, trajectory), evaluated at
+    /// the time of each residual.
+    load_motion: Vec<(usize, Trajectory)>,
 }
 
 /// What a body needs to enter the system.
@@ -186,7 +193,51 @@ impl Multibody {
             n: offset,
             schur: None,
             times: Timings::default(),
+            ground_motion: Vec::new(),
+            load_motion: Vec::new(),
         })
+    }
+
+    /// Prescribes the position of ground joint `j` along `tr` (until [`Self::clear_motion`]).
+    pub fn set_ground_motion(&mut self, j: usize, tr: Trajectory) -> Result<()> {
+        if !matches!(self.joints.get(j), Some(Joint::Ground { .. })) {
+            return Err(Error::Input(format!("joint {j} is not a ground joint")));
+        }
+        self.ground_motion.retain(|(k, _)| *k != j);
+        self.ground_motion.push((j, tr));
+        Ok(())
+    }
+
+    /// Prescribes point load `k` along `tr` (until [`Self::clear_motion`]).
+    pub fn set_load_motion(&mut self, k: usize, tr: Trajectory) -> Result<()> {
+        if k >= self.point_loads.len() {
+            return Err(Error::Input(format!("no point load {k}")));
+        }
+        self.load_motion.retain(|(i, _)| *i != k);
+        self.load_motion.push((k, tr));
+        Ok(())
+    }
+
+    /// Ends all prescribed motions; positions and loads keep their last values.
+    pub fn clear_motion(&mut self) {
+        self.ground_motion.clear();
+        self.load_motion.clear();
+    }
+
+    fn apply_motion_at(&mut self, t: f64, ground: bool) {
+        if ground {
+            for k in 0..self.ground_motion.len() {
+                let (j, p) = (self.ground_motion[k].0, self.ground_motion[k].1.at(t));
+                if let Some(Joint::Ground { position, .. }) = self.joints.get_mut(j) {
+                    *position = p;
+                    self.rows.rhs[3 * j..3 * j + 3].copy_from_slice(&p);
+                }
+            }
+        } else {
+            for (k, tr) in &self.load_motion {
+                self.point_loads[*k].1 = tr.at(t);
+            }
+        }
     }
 
     /// Initial (placed) configuration of all bodies.
@@ -384,7 +435,7 @@ impl DynamicSystem for Multibody {
     }
     fn residual(
         &mut self,
-        _t: f64,
+        t: f64,
         q: &[f64],
         _v: &[f64],
         qdd: &[f64],
@@ -392,6 +443,7 @@ impl DynamicSystem for Multibody {
         r: &mut [f64],
     ) -> Result<()> {
         let t0 = Instant::now();
+        self.apply_motion_at(t, false);
         for b in &mut self.bodies {
             b.load_positions(q);
             let e = b.body.model.internal_force(&b.xbuf, &mut b.fbuf);
@@ -416,7 +468,8 @@ impl DynamicSystem for Multibody {
         self.times.residuals += 1;
         Ok(())
     }
-    fn constraint(&mut self, _t: f64, q: &[f64], phi: &mut [f64]) -> Result<()> {
+    fn constraint(&mut self, t: f64, q: &[f64], phi: &mut [f64]) -> Result<()> {
+        self.apply_motion_at(t, true);
         self.rows.residual(q, phi);
         Ok(())
     }

@@ -1,6 +1,7 @@
 //! The stepping API used by `rkdms run` and the FMU: build from a scene, advance exactly to
 //! t + h, read outputs, save and restore the complete state bit for bit.
 
+use super::inputs::{StepInputs, Trajectory};
 use super::joints::{BodyPoint, Joint};
 use super::multibody::{BodyInput, Multibody, Rigid};
 use crate::error::{Error, Result};
@@ -383,6 +384,40 @@ impl Simulation {
         }
     }
 
+    /// [`Self::advance`] with inputs that move over the step (see [`super::inputs`]): the pivot
+    /// follows a continuous trajectory from where it is, the force at D is held or
+    /// extrapolated. After the step the pivot rests at the trajectory's end and the force at
+    /// the value set. On Err the state (inputs included) is exactly as before the call.
+    pub fn advance_with(&mut self, h: f64, inputs: &StepInputs) -> Result<AdvanceStats> {
+        if let Some(p) = &inputs.pivot {
+            p.validate("pivot input")?;
+        }
+        if let Some(f) = &inputs.force_d {
+            f.validate("force input at D")?;
+        }
+        let t0 = self.st.t;
+        let mut pivot_end = None;
+        if let Some(p) = &inputs.pivot {
+            let tr = Trajectory::continuous(t0, h, self.pivot_position(), p);
+            pivot_end = Some(tr.end());
+            self.mb.set_ground_motion(self.pivot_joint, tr)?;
+        }
+        if let Some(f) = &inputs.force_d {
+            self.mb.set_load_motion(0, Trajectory::held(t0, h, f))?;
+        }
+        let r = self.advance(h);
+        self.mb.clear_motion();
+        // On Err, advance restored the state, pivot and force included.
+        let s = r?;
+        if let Some(p) = pivot_end {
+            self.set_pivot_position(p);
+        }
+        if let Some(f) = &inputs.force_d {
+            self.set_force_d(f.value);
+        }
+        Ok(s)
+    }
+
     fn advance_inner(&mut self, h: f64) -> Result<AdvanceStats> {
         let t_target = self.st.t + h;
         let mut stats = AdvanceStats::default();
@@ -470,6 +505,11 @@ impl Simulation {
     }
 
     /// External dead force (N) at D.
+    pub fn force_d(&self) -> [f64; 3] {
+        self.force_d
+    }
+
+    /// Sets the external dead force (N) at D.
     pub fn set_force_d(&mut self, f: [f64; 3]) {
         self.force_d = f;
         self.mb.point_loads[0].1 = f;

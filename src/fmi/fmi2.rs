@@ -605,11 +605,11 @@ pub extern "C" fn fmi2SetRealInputDerivatives(
     order: *const fmi2Integer,
     value: *const fmi2Real,
 ) -> fmi2Status {
-    let _ = (vr, nvr, order, value);
-    guarded(c, Func::SetRealInputDerivatives, |_| {
-        Err(Fail::Arg(
-            "not supported (canInterpolateInputs = false)".into(),
-        ))
+    guarded(c, Func::SetRealInputDerivatives, |inst| {
+        let vr = unsafe { slice(vr, nvr, "vr")? };
+        let o = unsafe { slice(order, nvr, "order")? };
+        let v = unsafe { slice(value, nvr, "value")? };
+        inst.set_input_derivatives(vr, o, v)
     })
 }
 

@@ -2,13 +2,17 @@
 //! All state lives here (behind the `fmi2Component` pointer); there is no global mutable state.
 
 use super::logging::{self, LogSink};
-use super::model::{CoSimModel, Outputs, Overrides, build_model};
+use super::model::{
+    CoSimModel, InputSignal, Outputs, Overrides, SceneDefaults, StepInputs, build_model,
+    scene_defaults,
+};
 use super::state_machine::State;
 use super::types::*;
 use super::uri::file_uri_to_path;
 use super::variables::{
-    self, Causality, MESH_LEVELS, Out, REAL_PARAMS, Slot, Start, Type, VARIABLES, Variable,
+    self, Causality, MESH_LEVELS, Out, REAL_PARAMS, Slot, Start, Type, Variable,
 };
+use crate::dynamics::inputs::MAX_INPUT_DERIVATIVE_ORDER;
 use serde::{Deserialize, Serialize};
 use std::ffi::CString;
 use std::path::{Path, PathBuf};
@@ -34,46 +38,36 @@ pub enum Fail {
 
 pub type Res<T = fmi2Status> = std::result::Result<T, Fail>;
 
-/// Settable values (parameters and inputs).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+/// Settable values (parameters and inputs), as the master set them: `None` is "not set", and
+/// then the scene's value holds (the declared start value, for the packaged scene).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Values {
-    pub reals: [f64; 9],
-    pub mesh_level: i32,
+    pub reals: [Option<f64>; 9],
+    pub mesh_level: Option<i32>,
+    /// Empty: the packaged default scene.
     pub scene: String,
-    pub inputs: [f64; 6],
-    /// Which parameters the master set: only those override the scene's values.
-    pub set_reals: [bool; 9],
-    pub set_mesh_level: bool,
-}
-
-impl Default for Values {
-    fn default() -> Self {
-        let mut v = Values {
-            reals: [0.0; 9],
-            mesh_level: 0,
-            scene: String::new(),
-            inputs: [0.0; 6],
-            set_reals: [false; 9],
-            set_mesh_level: false,
-        };
-        for var in VARIABLES {
-            match (var.slot, var.start) {
-                (Slot::RealParam(i), Start::Real(x)) => v.reals[i] = x,
-                (Slot::Input(i), Start::Real(x)) => v.inputs[i] = x,
-                (Slot::MeshLevel, Start::Integer(x)) => v.mesh_level = x,
-                (Slot::Scene, Start::String(s)) => v.scene = s.to_string(),
-                _ => {}
-            }
-        }
-        v
-    }
+    /// pivot.xyz, force_D.xyz.
+    pub inputs: [Option<f64>; 6],
+    /// Input derivatives for the next fmi2DoStep only: `derivatives[k][i]` is the (k+1)-th
+    /// time derivative of input i at the communication point (0 where not set).
+    pub derivatives: [[f64; 6]; MAX_INPUT_DERIVATIVE_ORDER],
+    /// Highest derivative order set for the next step (0: none).
+    pub derivative_order: usize,
 }
 
 impl Values {
-    fn overrides(&self) -> Overrides {
+    fn scene(&self) -> &str {
+        if self.scene.is_empty() {
+            variables::DEFAULT_SCENE
+        } else {
+            &self.scene
+        }
+    }
+
+    fn overrides(&self, pivot: Option<[f64; 3]>) -> Overrides {
         let r = |name: &str| {
             let i = REAL_PARAMS.iter().position(|n| *n == name).unwrap();
-            self.set_reals[i].then_some(self.reals[i])
+            self.reals[i]
         };
         Overrides {
             young: r("young"),
@@ -85,7 +79,30 @@ impl Values {
             rho_inf: r("rho_inf"),
             max_step: r("max_step"),
             tolerance: r("tolerance"),
-            mesh_level: self.set_mesh_level.then_some(self.mesh_level as usize),
+            mesh_level: self.mesh_level.map(|n| n as usize),
+            pivot,
+        }
+    }
+
+    /// The inputs of the next step: an input moves when the master set it or its derivatives.
+    fn step_inputs(&self, pivot_now: [f64; 3], force_now: [f64; 3]) -> StepInputs {
+        let signal = |base: usize, now: [f64; 3]| {
+            let set = (0..3).any(|i| self.inputs[base + i].is_some());
+            let derivs: Vec<[f64; 3]> = (0..self.derivative_order)
+                .map(|k| {
+                    let d = &self.derivatives[k];
+                    [d[base], d[base + 1], d[base + 2]]
+                })
+                .collect();
+            let moving = derivs.iter().flatten().any(|x| *x != 0.0);
+            (set || moving).then(|| InputSignal {
+                value: [0, 1, 2].map(|i| self.inputs[base + i].unwrap_or(now[i])),
+                derivatives: if moving { derivs } else { Vec::new() },
+            })
+        };
+        StepInputs {
+            pivot: signal(0, pivot_now),
+            force_d: signal(3, force_now),
         }
     }
 }
@@ -108,7 +125,6 @@ pub struct FmiSaved {
     pub terminated: bool,
     pub last_successful_time: f64,
     pub built: Option<BuildConfig>,
-    pub applied: [f64; 6],
 }
 
 /// An FMU state as handed to the master (`fmi2FMUstate` points to one).
@@ -131,9 +147,8 @@ pub struct Instance {
     stop_time: Option<f64>,
     model: Option<Box<dyn CoSimModel>>,
     built: Option<BuildConfig>,
-    /// The inputs the model holds. Inputs are passed on only when they change, so that an
-    /// untouched input leaves the scene's own pivot exactly as it is.
-    applied: [f64; 6],
+    /// The selected scene's values (for the getters of unset parameters), by scene path.
+    defaults: Option<(PathBuf, SceneDefaults)>,
     outputs: Outputs,
     pub terminated: bool,
     pub last_successful_time: f64,
@@ -191,7 +206,7 @@ impl Instance {
             stop_time: None,
             model: None,
             built: None,
-            applied: Values::default().inputs,
+            defaults: None,
             outputs: Outputs::default(),
             terminated: false,
             last_successful_time: 0.0,
@@ -214,7 +229,7 @@ impl Instance {
         self.stop_time = None;
         self.model = None;
         self.built = None;
-        self.applied = self.values.inputs;
+        self.defaults = None;
         self.outputs = Outputs::default();
         self.terminated = false;
         self.last_successful_time = 0.0;
@@ -239,7 +254,7 @@ impl Instance {
     }
 
     fn scene_path(&self) -> Res<PathBuf> {
-        let s = self.values.scene.as_str();
+        let s = self.values.scene();
         if s.is_empty() {
             return Err(Fail::Error("variable scene: empty file name".into()));
         }
@@ -258,11 +273,41 @@ impl Instance {
         }
     }
 
-    /// Builds the model if there is none or the parameters changed since it was built.
+    /// The selected scene's values (read once per scene path).
+    fn scene_defaults(&mut self) -> Res<&SceneDefaults> {
+        let path = self.scene_path()?;
+        if self.defaults.as_ref().map(|d| &d.0) != Some(&path) {
+            let d = scene_defaults(&path)
+                .map_err(|e| Fail::Arg(format!("cannot read the scene's values: {e}")))?;
+            self.defaults = Some((path, d));
+        }
+        Ok(&self.defaults.as_ref().expect("set above").1)
+    }
+
+    /// Builds the model if there is none or the parameters changed since it was built. A pivot
+    /// set before the model runs places the system (translated rigidly from the scene's pivot).
     fn ensure_model(&mut self) -> Res<()> {
+        let pivot = if (0..3).any(|i| self.values.inputs[i].is_some()) {
+            let d = self.scene_defaults()?.pivot;
+            let mut p = [0.0; 3];
+            for (i, pi) in p.iter_mut().enumerate() {
+                *pi = match (self.values.inputs[i], d) {
+                    (Some(x), _) => x,
+                    (None, Some(dp)) => dp[i],
+                    (None, None) => {
+                        return Err(Fail::Error(
+                            "variable pivot: the scene has no explicit pivot (ground joint position at A), so the pivot cannot be set before the start".into(),
+                        ));
+                    }
+                };
+            }
+            Some(p)
+        } else {
+            None
+        };
         let cfg = BuildConfig {
             scene: self.scene_path()?,
-            overrides: self.values.overrides(),
+            overrides: self.values.overrides(pivot),
         };
         if self.model.is_some() && self.built.as_ref() == Some(&cfg) {
             return Ok(());
@@ -287,22 +332,7 @@ impl Instance {
         self.outputs = m.outputs();
         self.model = Some(m);
         self.built = Some(cfg);
-        self.applied = Values::default().inputs;
-        self.apply_inputs();
         Ok(())
-    }
-
-    fn apply_inputs(&mut self) {
-        if let Some(m) = self.model.as_mut() {
-            let (i, a) = (self.values.inputs, self.applied);
-            if i[..3] != a[..3] {
-                m.set_pivot_position([i[0], i[1], i[2]]);
-            }
-            if i[3..] != a[3..] {
-                m.set_force_d([i[3], i[4], i[5]]);
-            }
-            self.applied = i;
-        }
     }
 
     pub fn exit_initialization_mode(&mut self) -> Res {
@@ -338,11 +368,8 @@ impl Instance {
         }
         for (slot, x) in todo {
             match slot {
-                Slot::RealParam(i) => {
-                    self.values.reals[i] = x;
-                    self.values.set_reals[i] = true;
-                }
-                Slot::Input(i) => self.values.inputs[i] = x,
+                Slot::RealParam(i) => self.values.reals[i] = Some(x),
+                Slot::Input(i) => self.values.inputs[i] = Some(x),
                 _ => unreachable!("only real parameters and inputs pass check_settable"),
             }
         }
@@ -371,8 +398,7 @@ impl Instance {
             todo.push(x);
         }
         for x in todo {
-            self.values.mesh_level = x;
-            self.values.set_mesh_level = true;
+            self.values.mesh_level = Some(x);
         }
         Ok(fmi2OK)
     }
@@ -404,6 +430,34 @@ impl Instance {
         Ok(self.outputs)
     }
 
+    /// The value of a parameter or input that the master did not set: the scene's (for the
+    /// pivot: where the model holds it, once built).
+    fn unset_value(&mut self, v: &Variable) -> Res<f64> {
+        if let (Slot::Input(i), Some(m)) = (v.slot, self.model.as_ref()) {
+            return Ok(if i < 3 {
+                m.pivot_position()[i]
+            } else {
+                m.force_d()[i - 3]
+            });
+        }
+        if let Start::Real(x) = v.start {
+            return Ok(x);
+        }
+        if let Some(x) = variables::scene_value(v, self.scene_defaults()?) {
+            return Ok(x);
+        }
+        if matches!(v.slot, Slot::Input(_)) {
+            // No explicit pivot in the scene: it is where the built model puts it.
+            self.ensure_model()?;
+            return self.unset_value(v);
+        }
+        Err(Fail::Arg(format!(
+            "variable {}: the scene \"{}\" has no single value of it (bodies differ, or no generated mesh); set it to use one",
+            v.name,
+            self.values.scene()
+        )))
+    }
+
     pub fn get_real(&mut self, vrs: &[fmi2ValueReference], out: &mut [f64]) -> Res {
         let vs = vrs
             .iter()
@@ -416,8 +470,14 @@ impl Instance {
         };
         for (v, x) in vs.iter().zip(out.iter_mut()) {
             *x = match v.slot {
-                Slot::RealParam(i) => self.values.reals[i],
-                Slot::Input(i) => self.values.inputs[i],
+                Slot::RealParam(i) => match self.values.reals[i] {
+                    Some(x) => x,
+                    None => self.unset_value(v)?,
+                },
+                Slot::Input(i) => match self.values.inputs[i] {
+                    Some(x) => x,
+                    None => self.unset_value(v)?,
+                },
                 Slot::Out(k) => out_value(o.as_ref().unwrap(), k),
                 _ => unreachable!("real variables only"),
             };
@@ -437,10 +497,51 @@ impl Instance {
         };
         for (v, x) in vs.iter().zip(out.iter_mut()) {
             *x = match v.slot {
-                Slot::MeshLevel => self.values.mesh_level,
+                Slot::MeshLevel => match self.values.mesh_level {
+                    Some(n) => n,
+                    None => self.unset_value(v)? as i32,
+                },
                 Slot::Out(k) => out_value(o.as_ref().unwrap(), k).min(i32::MAX as f64) as i32,
                 _ => unreachable!("integer variables only"),
             };
+        }
+        Ok(fmi2OK)
+    }
+
+    /// `fmi2SetRealInputDerivatives`: derivatives of inputs at the current communication
+    /// point, used by the next fmi2DoStep only (orders 1..=MAX_INPUT_DERIVATIVE_ORDER).
+    pub fn set_input_derivatives(
+        &mut self,
+        vrs: &[fmi2ValueReference],
+        orders: &[i32],
+        vals: &[f64],
+    ) -> Res {
+        let mut todo = Vec::with_capacity(vrs.len());
+        for ((&vr, &k), &x) in vrs.iter().zip(orders).zip(vals) {
+            let v = var(vr, Type::Real)?;
+            let Slot::Input(i) = v.slot else {
+                return Err(Fail::Arg(format!(
+                    "variable {} is not an input: only inputs have derivatives",
+                    v.name
+                )));
+            };
+            if !(1..=MAX_INPUT_DERIVATIVE_ORDER as i32).contains(&k) {
+                return Err(Fail::Arg(format!(
+                    "variable {}: derivative order {k} is outside 1..={MAX_INPUT_DERIVATIVE_ORDER}",
+                    v.name
+                )));
+            }
+            if !x.is_finite() {
+                return Err(Fail::Arg(format!(
+                    "variable {}: derivative of order {k} = {x} is not finite",
+                    v.name
+                )));
+            }
+            todo.push((i, k as usize, x));
+        }
+        for (i, k, x) in todo {
+            self.values.derivatives[k - 1][i] = x;
+            self.values.derivative_order = self.values.derivative_order.max(k);
         }
         Ok(fmi2OK)
     }
@@ -449,9 +550,10 @@ impl Instance {
         for &vr in vrs {
             var(vr, Type::String)?;
         }
+        let scene = self.values.scene().replace('\0', "");
         self.strings = vrs
             .iter()
-            .map(|_| CString::new(self.values.scene.replace('\0', "")).unwrap_or_default())
+            .map(|_| CString::new(scene.clone()).unwrap_or_default())
             .collect();
         Ok(self.strings.iter().map(|s| s.as_ptr()).collect())
     }
@@ -482,12 +584,15 @@ impl Instance {
                 variables::TEST_PANIC_ENV
             );
         }
-        self.apply_inputs();
         let m = self
             .model
             .as_mut()
             .ok_or_else(|| Fail::Error("no model in stepComplete".into()))?;
-        match m.advance(h) {
+        let inputs = self.values.step_inputs(m.pivot_position(), m.force_d());
+        // Input derivatives hold for this step only.
+        self.values.derivatives = Default::default();
+        self.values.derivative_order = 0;
+        match m.advance(h, &inputs) {
             Ok(_) => {
                 self.outputs = m.outputs();
                 self.time = t + h;
@@ -529,7 +634,6 @@ impl Instance {
                 terminated: self.terminated,
                 last_successful_time: self.last_successful_time,
                 built: self.built.clone(),
-                applied: self.applied,
             },
             model,
         })
@@ -580,7 +684,6 @@ impl Instance {
         self.values = f.values.clone();
         self.terminated = f.terminated;
         self.last_successful_time = f.last_successful_time;
-        self.applied = f.applied;
         Ok(fmi2OK)
     }
 }
@@ -590,7 +693,7 @@ impl Instance {
 /// FMI part length u64 + JSON, model part length u64 (u64::MAX: no model) + bytes,
 /// FNV-1a 64 checksum of everything before it. Floats inside are exact (round-trip JSON).
 pub const SER_MAGIC: &[u8; 8] = b"RKDMSFMU";
-pub const SER_VERSION: u32 = 1;
+pub const SER_VERSION: u32 = 2;
 
 fn fnv(bytes: &[u8]) -> u64 {
     let mut h: u64 = 0xcbf29ce484222325;

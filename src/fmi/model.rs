@@ -9,24 +9,65 @@ use serde::{Deserialize, Serialize};
 use std::path::Path;
 
 // The FMI layer speaks the types of the simulation it drives: one definition each.
+pub use crate::dynamics::inputs::{InputSignal, StepInputs};
 pub use crate::dynamics::simulation::{AdvanceStats, Outputs};
 pub use crate::scene::dynamic::Overrides;
 
 /// What the FMI layer needs from a time integrator.
 ///
-/// `advance(h)` integrates exactly from `t` to `t + h` with internal steps no longer than the
-/// maximum step; on `Err` the state is unchanged. Inputs set by the two setters are held
-/// constant over the next `advance`. `state`/`set_state` exchange an opaque, exact
-/// (bit-for-bit) encoding of everything needed to continue identically.
+/// `advance(h, inputs)` integrates exactly from `t` to `t + h` with internal steps no longer
+/// than the maximum step; the inputs move over the step as [`crate::dynamics::inputs`]
+/// describes (the pivot continuously from where it is, the force held or extrapolated), and
+/// `None` holds an input where it is. On `Err` the state is unchanged. `state`/`set_state`
+/// exchange an opaque, exact (bit-for-bit) encoding of everything needed to continue
+/// identically.
 pub trait CoSimModel: Send {
     fn time(&self) -> f64;
     fn num_dofs(&self) -> usize;
-    fn advance(&mut self, h: f64) -> Result<AdvanceStats>;
-    fn set_pivot_position(&mut self, p: [f64; 3]);
-    fn set_force_d(&mut self, f: [f64; 3]);
+    fn advance(&mut self, h: f64, inputs: &StepInputs) -> Result<AdvanceStats>;
+    /// Where the pivot A is now (m).
+    fn pivot_position(&self) -> [f64; 3];
+    /// The force at D now (N).
+    fn force_d(&self) -> [f64; 3];
     fn outputs(&self) -> Outputs;
     fn state(&self) -> Result<Vec<u8>>;
     fn set_state(&mut self, s: &[u8]) -> Result<()>;
+}
+
+/// The values a scene gives the FMU's parameters and the pivot input when the master sets
+/// none, as [`Overrides`] read from the scene: the declared start values of
+/// `modelDescription.xml` (for the packaged scene) and what the getters return. `None` where
+/// the scene has no single value (e.g. bodies of different thickness): such a parameter must
+/// be set to be read.
+pub type SceneDefaults = Overrides;
+
+fn read_scene(scene: &Path) -> Result<(String, serde_json::Value)> {
+    let text = std::fs::read_to_string(scene).map_err(|e| Error::Io {
+        path: scene.display().to_string(),
+        msg: e.to_string(),
+    })?;
+    let head: serde_json::Value = serde_json::from_str(&text)
+        .map_err(|e| crate::scene::json_error(&scene.display().to_string(), &e))?;
+    Ok((text, head))
+}
+
+fn is_plumbing(head: &serde_json::Value) -> bool {
+    head.get("plumbing").and_then(|v| v.as_str()) == Some("rigid-double-pendulum")
+}
+
+/// The [`SceneDefaults`] of a scene file (the inverse of applying [`Overrides`]).
+pub fn scene_defaults(scene: &Path) -> Result<SceneDefaults> {
+    let (text, head) = read_scene(scene)?;
+    if is_plumbing(&head) {
+        return Ok(super::test_model::PendulumParams::default().defaults());
+    }
+    let origin = scene.display().to_string();
+    match crate::scene::parse(&text, &origin)? {
+        crate::scene::Scene::Dynamic(d) => Ok(d.parameters()),
+        crate::scene::Scene::Static(_) => Err(Error::Input(format!(
+            "{origin}: a static scene cannot run in the FMU (\"analysis\" must be \"dynamic\")"
+        ))),
+    }
 }
 
 /// Encodes a serde state exactly (serde_json with `float_roundtrip`: every finite f64 comes back
@@ -48,14 +89,9 @@ pub fn decode_state<S: for<'de> Deserialize<'de>>(b: &[u8]) -> Result<S> {
 /// [`Simulation`](crate::dynamics::simulation::Simulation); its relative paths are resolved
 /// against the scene's directory. Overrides left `None` keep the scene's values.
 pub fn build_model(scene: &Path, overrides: &Overrides) -> Result<Box<dyn CoSimModel>> {
-    let text = std::fs::read_to_string(scene).map_err(|e| Error::Io {
-        path: scene.display().to_string(),
-        msg: e.to_string(),
-    })?;
+    let (text, head) = read_scene(scene)?;
     let origin = scene.display().to_string();
-    let head: serde_json::Value =
-        serde_json::from_str(&text).map_err(|e| crate::scene::json_error(&origin, &e))?;
-    if head.get("plumbing").and_then(|v| v.as_str()) == Some("rigid-double-pendulum") {
+    if is_plumbing(&head) {
         let m = super::test_model::RigidDoublePendulum::from_scene_file(scene, overrides)?;
         return Ok(Box::new(m));
     }
@@ -85,14 +121,14 @@ impl CoSimModel for ShellPendulum {
     fn num_dofs(&self) -> usize {
         self.sim.num_dofs()
     }
-    fn advance(&mut self, h: f64) -> Result<AdvanceStats> {
-        self.sim.advance(h)
+    fn advance(&mut self, h: f64, inputs: &StepInputs) -> Result<AdvanceStats> {
+        self.sim.advance_with(h, inputs)
     }
-    fn set_pivot_position(&mut self, p: [f64; 3]) {
-        self.sim.set_pivot_position(p)
+    fn pivot_position(&self) -> [f64; 3] {
+        self.sim.pivot_position()
     }
-    fn set_force_d(&mut self, f: [f64; 3]) {
-        self.sim.set_force_d(f)
+    fn force_d(&self) -> [f64; 3] {
+        self.sim.force_d()
     }
     fn outputs(&self) -> Outputs {
         self.sim.outputs()

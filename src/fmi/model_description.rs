@@ -1,7 +1,9 @@
 //! `modelDescription.xml`, generated from [`super::variables::VARIABLES`].
 
 use super::logging::CATEGORIES;
+use super::model::Overrides;
 use super::variables::{self, Causality, Start, Type, UNITS, VARIABLES};
+use crate::error::{Error, Result};
 use std::fmt::Write;
 
 const DESCRIPTION: &str = "Double pendulum of two octant Kirchhoff-Love shells (DMS splines, generalized-alpha); scene plumbing_pendulum.json selects a rigid point-mass model";
@@ -18,9 +20,12 @@ fn real(x: f64) -> String {
     format!("{x:?}")
 }
 
-/// The complete XML text. `generation_time` is written as `generationDateAndTime` when given
-/// (left out by default so that the archive is reproducible).
-pub fn xml(generation_time: Option<&str>) -> String {
+/// The complete XML text for the packaged scene whose values `defaults` holds
+/// ([`crate::fmi::model::scene_defaults`]): they are the start values of the parameters and of
+/// the pivot. `generation_time` is written as `generationDateAndTime` when given (left out by
+/// default so that the archive is reproducible). An error names a variable the scene has no
+/// single value for.
+pub fn xml(defaults: &Overrides, generation_time: Option<&str>) -> Result<String> {
     let mut x = String::new();
     let _ = writeln!(x, r#"<?xml version="1.0" encoding="UTF-8"?>"#);
     let _ = write!(
@@ -36,7 +41,7 @@ pub fn xml(generation_time: Option<&str>) -> String {
     let _ = writeln!(x, ">");
     let _ = writeln!(
         x,
-        r#"  <CoSimulation modelIdentifier="{}" needsExecutionTool="false" canHandleVariableCommunicationStepSize="true" canInterpolateInputs="false" maxOutputDerivativeOrder="0" canRunAsynchronuously="false" canBeInstantiatedOnlyOncePerProcess="false" canNotUseMemoryManagementFunctions="true" canGetAndSetFMUstate="true" canSerializeFMUstate="true" providesDirectionalDerivative="false"/>"#,
+        r#"  <CoSimulation modelIdentifier="{}" needsExecutionTool="false" canHandleVariableCommunicationStepSize="true" canInterpolateInputs="true" maxOutputDerivativeOrder="0" canRunAsynchronuously="false" canBeInstantiatedOnlyOncePerProcess="false" canNotUseMemoryManagementFunctions="true" canGetAndSetFMUstate="true" canSerializeFMUstate="true" providesDirectionalDerivative="false"/>"#,
         variables::MODEL_IDENTIFIER
     );
     let _ = writeln!(x, "  <UnitDefinitions>");
@@ -92,6 +97,24 @@ pub fn xml(generation_time: Option<&str>) -> String {
         };
         let mut attrs = String::new();
         match v.start {
+            Start::Scene => {
+                let s = variables::scene_value(v, defaults).ok_or_else(|| {
+                    Error::Input(format!(
+                        "the packaged scene has no single value of {} (its start value): give every body the same value{}",
+                        v.name,
+                        if matches!(v.slot, variables::Slot::Input(_)) {
+                            ", and the ground joint at A an explicit position"
+                        } else {
+                            ""
+                        }
+                    ))
+                })?;
+                let text = match v.ty {
+                    Type::Integer => format!("{}", s as i64),
+                    _ => real(s),
+                };
+                let _ = write!(attrs, r#" start="{text}""#);
+            }
             Start::Real(s) => {
                 let _ = write!(attrs, r#" start="{}""#, real(s));
             }
@@ -129,7 +152,7 @@ pub fn xml(generation_time: Option<&str>) -> String {
     let _ = writeln!(x, "    </InitialUnknowns>");
     let _ = writeln!(x, "  </ModelStructure>");
     let _ = writeln!(x, "</fmiModelDescription>");
-    x
+    Ok(x)
 }
 
 #[cfg(test)]
@@ -138,7 +161,8 @@ mod tests {
 
     #[test]
     fn xml_lists_every_variable_once_with_its_reference() {
-        let x = xml(None);
+        let d = crate::fmi::test_model::PendulumParams::default().defaults();
+        let x = xml(&d, None).unwrap();
         for (vr, v) in VARIABLES.iter().enumerate() {
             let tag = format!(r#"name="{}" valueReference="{vr}""#, v.name);
             assert_eq!(x.matches(&tag).count(), 1, "{tag}");

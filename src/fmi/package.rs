@@ -18,6 +18,8 @@ pub struct PackageInputs {
     pub plumbing_scene: PathBuf,
     /// `documentation/index.html`.
     pub documentation: PathBuf,
+    /// Ship the library as built (with its debug information) instead of stripped.
+    pub keep_debug: bool,
 }
 
 impl PackageInputs {
@@ -29,6 +31,7 @@ impl PackageInputs {
             scene: root.join("scenes").join(DEFAULT_SCENE),
             plumbing_scene: root.join("fmu/resources").join(PLUMBING_SCENE),
             documentation: root.join("fmu/documentation/index.html"),
+            keep_debug: false,
         }
     }
 }
@@ -40,17 +43,62 @@ fn read(p: &Path) -> Result<Vec<u8>> {
     })
 }
 
+/// The library as shipped: stripped of debug information and of symbols not needed for
+/// dynamic linking (`strip --strip-unneeded`, binutils; the 34 exported FMI functions stay).
+/// The release build keeps its debug information for profiling; the FMU does not need it
+/// (about 47 MB against 5 MB).
+pub fn shipped_library(library: &Path, keep_debug: bool) -> Result<Vec<u8>> {
+    if keep_debug {
+        return read(library);
+    }
+    read(library)?; // a missing library is reported as such, not as a strip failure
+    let tmp = std::env::temp_dir().join(format!(
+        "rkdms-fmu-{}-{}.so",
+        std::process::id(),
+        std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.as_nanos())
+    ));
+    let run = std::process::Command::new("strip")
+        .arg("--strip-unneeded")
+        .arg("-o")
+        .arg(&tmp)
+        .arg(library)
+        .output();
+    let result = match run {
+        Err(e) => Err(Error::Io {
+            path: library.display().to_string(),
+            msg: format!(
+                "cannot run `strip` to remove the debug information ({e}): install binutils, or pass --keep-debug to ship the library unstripped"
+            ),
+        }),
+        Ok(o) if !o.status.success() => Err(Error::Io {
+            path: library.display().to_string(),
+            msg: format!(
+                "`strip --strip-unneeded` failed ({}): {}",
+                o.status,
+                String::from_utf8_lossy(&o.stderr).trim()
+            ),
+        }),
+        Ok(_) => read(&tmp),
+    };
+    let _ = std::fs::remove_file(&tmp);
+    result
+}
+
 /// Writes the archive to `out`; returns the list of entry names.
 pub fn write_fmu(inputs: &PackageInputs, out: &Path) -> Result<Vec<String>> {
     let entries: Vec<(String, Vec<u8>, u32)> = vec![
         (
             "modelDescription.xml".into(),
-            model_description::xml(None).into_bytes(),
+            model_description::xml(&super::model::scene_defaults(&inputs.scene)?, None)
+                .map_err(|e| Error::Input(format!("{}: {e}", inputs.scene.display())))?
+                .into_bytes(),
             0o644,
         ),
         (
             format!("binaries/linux64/{MODEL_IDENTIFIER}.so"),
-            read(&inputs.library)?,
+            shipped_library(&inputs.library, inputs.keep_debug)?,
             0o755,
         ),
         (

@@ -17,6 +17,7 @@
 //! atol = rtol = `tolerance`; at most [`MAX_NEWTON`] iterations.
 
 use super::model::{AdvanceStats, CoSimModel, Outputs, Overrides, decode_state, encode_state};
+use crate::dynamics::inputs::{StepInputs, Trajectory};
 use crate::error::{Error, Result};
 use nalgebra::{SMatrix, SVector, Vector3};
 use serde::{Deserialize, Serialize};
@@ -79,6 +80,23 @@ impl PendulumParams {
         take!(mesh_level);
         self.validate()?;
         Ok(self)
+    }
+
+    /// These parameters as the FMU's scene defaults (the pivot starts at the origin).
+    pub fn defaults(&self) -> Overrides {
+        Overrides {
+            young: Some(self.young),
+            poisson: Some(self.poisson),
+            density: Some(self.density),
+            radius: Some(self.radius),
+            thickness: Some(self.thickness),
+            gravity: Some(self.gravity),
+            rho_inf: Some(self.rho_inf),
+            max_step: Some(self.max_step),
+            tolerance: Some(self.tolerance),
+            mesh_level: Some(self.mesh_level),
+            pivot: Some([0.0; 3]),
+        }
     }
 
     pub fn validate(&self) -> Result<()> {
@@ -230,7 +248,19 @@ impl RigidDoublePendulum {
                 path.display()
             )));
         }
-        Self::new(PendulumParams::default().with(o)?)
+        let mut m = Self::new(PendulumParams::default().with(o)?)?;
+        if let Some(p) = o.pivot {
+            // The start translated rigidly with the pivot.
+            if let Some(x) = p.iter().find(|x| !x.is_finite()) {
+                return Err(Error::Input(format!("pivot = {p:?}: {x} is not finite")));
+            }
+            for i in 0..6 {
+                m.s.q[i] += p[i % 3];
+            }
+            m.s.pivot = p;
+            m.s.pivot_input = p;
+        }
+        Ok(m)
     }
 
     pub fn state_ref(&self) -> &PendulumState {
@@ -383,14 +413,53 @@ pub fn substeps(h: f64, max_step: f64) -> usize {
     ((h / max_step - 1e-6).ceil() as usize).max(1)
 }
 
-impl CoSimModel for RigidDoublePendulum {
-    fn time(&self) -> f64 {
-        self.s.t
+impl RigidDoublePendulum {
+    /// One advance with the inputs of the step (see [`crate::dynamics::inputs`]); the state is
+    /// unchanged on error.
+    pub fn advance_with(&mut self, h: f64, inputs: &StepInputs) -> Result<AdvanceStats> {
+        if let Some(p) = &inputs.pivot {
+            p.validate("pivot input")?;
+        }
+        if let Some(f) = &inputs.force_d {
+            f.validate("force input at D")?;
+        }
+        let t_start = self.s.t;
+        let pivot = inputs
+            .pivot
+            .as_ref()
+            .map(|p| Trajectory::continuous(t_start, h, self.s.pivot_input, p));
+        let force = inputs
+            .force_d
+            .as_ref()
+            .map(|f| Trajectory::held(t_start, h, f));
+        let saved = self.s.clone();
+        let r = self.advance_along(h, pivot.as_ref(), force.as_ref());
+        match r {
+            Ok(st) => {
+                if let Some(p) = &pivot {
+                    self.s.pivot_input = p.end();
+                    self.s.pivot = p.end();
+                }
+                if let Some(f) = &inputs.force_d {
+                    self.s.force_d = f.value;
+                }
+                Ok(st)
+            }
+            Err(e) => {
+                self.s = saved;
+                Err(e)
+            }
+        }
     }
-    fn num_dofs(&self) -> usize {
-        6
-    }
-    fn advance(&mut self, h: f64) -> Result<AdvanceStats> {
+
+    /// Internal steps from t to t + h; the inputs follow their trajectories (evaluated at the
+    /// end of each internal step, where the index-3 equations hold).
+    fn advance_along(
+        &mut self,
+        h: f64,
+        pivot: Option<&Trajectory>,
+        force: Option<&Trajectory>,
+    ) -> Result<AdvanceStats> {
         if !(h > 0.0 && h.is_finite()) {
             return Err(Error::Input(format!(
                 "advance: step {h} must be finite and > 0"
@@ -412,6 +481,13 @@ impl CoSimModel for RigidDoublePendulum {
             newton_iterations: 0,
         };
         for i in 0..n {
+            let t1 = t0 + (i + 1) as f64 * dt;
+            if let Some(p) = pivot {
+                self.s.pivot_input = p.at(t1);
+            }
+            if let Some(f) = force {
+                self.s.force_d = f.at(t1);
+            }
             match self.step(dt) {
                 Ok(it) => {
                     stats.steps += 1;
@@ -428,11 +504,23 @@ impl CoSimModel for RigidDoublePendulum {
         self.s.last = stats;
         Ok(stats)
     }
-    fn set_pivot_position(&mut self, p: [f64; 3]) {
-        self.s.pivot_input = p;
+}
+
+impl CoSimModel for RigidDoublePendulum {
+    fn time(&self) -> f64 {
+        self.s.t
     }
-    fn set_force_d(&mut self, f: [f64; 3]) {
-        self.s.force_d = f;
+    fn num_dofs(&self) -> usize {
+        6
+    }
+    fn advance(&mut self, h: f64, inputs: &StepInputs) -> Result<AdvanceStats> {
+        self.advance_with(h, inputs)
+    }
+    fn pivot_position(&self) -> [f64; 3] {
+        self.s.pivot_input
+    }
+    fn force_d(&self) -> [f64; 3] {
+        self.s.force_d
     }
     fn outputs(&self) -> Outputs {
         let s = &self.s;
@@ -487,7 +575,7 @@ mod tests {
         let mut worst: f64 = 0.0;
         let n = (t_end / h).round() as usize;
         for _ in 0..n {
-            m.advance(h).unwrap();
+            m.advance(h, &StepInputs::default()).unwrap();
             worst = worst.max((m.outputs().total - e0).abs());
         }
         (m, worst)
@@ -540,7 +628,7 @@ mod tests {
         m.s.qdd = qdd.into();
         m.s.acc = m.s.qdd;
         m.s.lambda = lam.into();
-        m.advance(0.01).unwrap();
+        m.advance(0.01, &StepInputs::default()).unwrap();
         let o = m.outputs();
         let w = 2.0 * p.mass() * p.gravity;
         assert!((o.reaction_a[2] - w).abs() < 1e-8 * w, "{:?}", o.reaction_a);
@@ -555,23 +643,25 @@ mod tests {
         assert_eq!(substeps(0.09999999999999998, 1e-3), 100);
         assert_eq!(substeps(0.1005, 1e-3), 101);
         let mut m = RigidDoublePendulum::new(PendulumParams::default()).unwrap();
-        m.advance(0.05).unwrap();
+        m.advance(0.05, &StepInputs::default()).unwrap();
         let st = m.state().unwrap();
-        m.advance(0.05).unwrap();
+        m.advance(0.05, &StepInputs::default()).unwrap();
         let first = m.outputs();
         m.set_state(&st).unwrap();
-        m.advance(0.05).unwrap();
+        m.advance(0.05, &StepInputs::default()).unwrap();
         assert_eq!(m.outputs(), first);
     }
 
     #[test]
     fn failed_advance_leaves_state_unchanged() {
         let mut m = RigidDoublePendulum::new(PendulumParams::default()).unwrap();
-        m.advance(0.01).unwrap();
+        m.advance(0.01, &StepInputs::default()).unwrap();
         let before = m.s.clone();
-        m.set_force_d([1e308, 1e308, 1e308]);
-        assert!(m.advance(0.01).is_err());
-        m.s.force_d = before.force_d;
+        let huge = StepInputs {
+            force_d: Some(crate::dynamics::inputs::InputSignal::held([1e308; 3])),
+            ..Default::default()
+        };
+        assert!(m.advance(0.01, &huge).is_err());
         assert_eq!(m.s, before);
     }
 }

@@ -62,6 +62,10 @@ pub enum Out {
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Start {
     None,
+    /// The scene's value ([`crate::fmi::model::scene_defaults`]): the packaged scene's in
+    /// `modelDescription.xml`, the selected scene's in the getters. One source, so the declared
+    /// start, what a getter returns and what runs cannot differ.
+    Scene,
     Real(f64),
     Integer(i32),
     String(&'static str),
@@ -110,19 +114,13 @@ pub const REAL_PARAMS: [&str; 9] = [
     "tolerance",
 ];
 
-const fn p(
-    name: &'static str,
-    i: usize,
-    start: f64,
-    unit: Option<&'static str>,
-    d: &'static str,
-) -> Variable {
+const fn p(name: &'static str, i: usize, unit: Option<&'static str>, d: &'static str) -> Variable {
     Variable {
         name,
         ty: Type::Real,
         causality: Causality::Parameter,
         slot: Slot::RealParam(i),
-        start: Start::Real(start),
+        start: Start::Scene,
         unit,
         description: d,
     }
@@ -133,7 +131,12 @@ const fn inp(name: &'static str, i: usize, unit: &'static str, d: &'static str) 
         ty: Type::Real,
         causality: Causality::Input,
         slot: Slot::Input(i),
-        start: Start::Real(0.0),
+        // The pivot starts where the scene puts it; the force at D starts at zero.
+        start: if i < 3 {
+            Start::Scene
+        } else {
+            Start::Real(0.0)
+        },
         unit: Some(unit),
         description: d,
     }
@@ -163,39 +166,36 @@ const fn iout(name: &'static str, o: Out, d: &'static str) -> Variable {
 
 /// All variables; the value reference of `VARIABLES[i]` is `i`.
 pub const VARIABLES: &[Variable] = &[
-    p("young", 0, 6.825e7, Some("Pa"), "Young's modulus E"),
-    p("poisson", 1, 0.3, None, "Poisson's ratio nu, in (-1, 0.5)"),
-    p("density", 2, 7810.0, Some("kg/m3"), "mass density rho"),
-    p("radius", 3, 0.5, Some("m"), "radius R of each octant shell"),
-    p("thickness", 4, 0.01, Some("m"), "shell thickness h"),
+    p("young", 0, Some("Pa"), "Young's modulus E"),
+    p("poisson", 1, None, "Poisson's ratio nu, in (-1, 0.5)"),
+    p("density", 2, Some("kg/m3"), "mass density rho"),
+    p("radius", 3, Some("m"), "radius R of each octant shell"),
+    p("thickness", 4, Some("m"), "shell thickness h"),
     p(
         "gravity",
         5,
-        9.81,
         Some("m/s2"),
         "gravitational acceleration g (along -z)",
     ),
     p(
         "rho_inf",
         6,
-        0.9,
         None,
         "generalized-alpha spectral radius at infinity, in [0, 1]",
     ),
-    p("max_step", 7, 2e-3, Some("s"), "maximum internal time step"),
+    p("max_step", 7, Some("s"), "maximum internal time step"),
     p(
         "tolerance",
         8,
-        1e-8,
         None,
-        "Newton tolerance (relative and absolute weights)",
+        "relative Newton tolerance of the time steps (the scene's integrator.newton.rtol)",
     ),
     Variable {
         name: "mesh_level",
         ty: Type::Integer,
         causality: Causality::Parameter,
         slot: Slot::MeshLevel,
-        start: Start::Integer(2),
+        start: Start::Scene,
         unit: None,
         description: "mesh level n (n x n x 6 triangles per shell), 1..=16",
     },
@@ -212,23 +212,38 @@ pub const VARIABLES: &[Variable] = &[
         "pivot.x",
         0,
         "m",
-        "prescribed position of the ground pivot A, x",
+        "prescribed position of the ground pivot A, x (continuous: a new value is reached by a ramp over the step)",
     ),
     inp(
         "pivot.y",
         1,
         "m",
-        "prescribed position of the ground pivot A, y",
+        "prescribed position of the ground pivot A, y (continuous: a new value is reached by a ramp over the step)",
     ),
     inp(
         "pivot.z",
         2,
         "m",
-        "prescribed position of the ground pivot A, z",
+        "prescribed position of the ground pivot A, z (continuous: a new value is reached by a ramp over the step)",
     ),
-    inp("force_D.x", 3, "N", "external force at D, x"),
-    inp("force_D.y", 4, "N", "external force at D, y"),
-    inp("force_D.z", 5, "N", "external force at D, z"),
+    inp(
+        "force_D.x",
+        3,
+        "N",
+        "external force at D, x (held over the step)",
+    ),
+    inp(
+        "force_D.y",
+        4,
+        "N",
+        "external force at D, y (held over the step)",
+    ),
+    inp(
+        "force_D.z",
+        5,
+        "N",
+        "external force at D, z (held over the step)",
+    ),
     out("A.x", Out::PosA(0), "m", "position of A, x"),
     out("A.y", Out::PosA(1), "m", "position of A, y"),
     out("A.z", Out::PosA(2), "m", "position of A, z"),
@@ -383,6 +398,28 @@ pub fn check_real(var: &Variable, v: f64) -> Result<(), String> {
         Err(format!(
             "variable {name}: value {v} is out of range {range}"
         ))
+    }
+}
+
+/// The value a scene gives a [`Start::Scene`] variable (Integer values as f64); None where the
+/// scene has no single value.
+pub fn scene_value(var: &Variable, d: &crate::scene::dynamic::Overrides) -> Option<f64> {
+    match var.slot {
+        Slot::RealParam(i) => match REAL_PARAMS[i] {
+            "young" => d.young,
+            "poisson" => d.poisson,
+            "density" => d.density,
+            "radius" => d.radius,
+            "thickness" => d.thickness,
+            "gravity" => d.gravity,
+            "rho_inf" => d.rho_inf,
+            "max_step" => d.max_step,
+            "tolerance" => d.tolerance,
+            _ => unreachable!("REAL_PARAMS lists every real parameter"),
+        },
+        Slot::MeshLevel => d.mesh_level.map(|n| n as f64),
+        Slot::Input(i) if i < 3 => d.pivot.map(|p| p[i]),
+        _ => None,
     }
 }
 

@@ -223,12 +223,21 @@ impl Adaptive {
     }
 }
 
+/// How many times the measured round-off response of the multipliers a Δλ may be and still
+/// count as converged (see [`GenAlpha::multiplier_resolution`]).
+pub const MULTIPLIER_ROUNDOFF_FACTOR: f64 = 4.0;
+
 /// The stepper: parameters, Newton options and the record of the current factorisation.
 #[derive(Clone, Debug)]
 pub struct GenAlpha {
     pub params: GenAlphaParams,
     pub newton: NewtonOptions,
     pub lin: Option<Linearization>,
+    /// Per constraint: |Δλ̃| of the current iteration matrix for a constraint residual of one
+    /// ulp of the largest coordinate (ε max|q|, both sign patterns). Δλ = Δλ̃ / (β h²), so
+    /// the multipliers cannot be resolved below ≈ this / (β h²): the index-3 conditioning.
+    /// Recomputed whenever the matrix is formed or restored; never serialised.
+    multiplier_resolution: Vec<f64>,
 }
 
 enum Outcome {
@@ -243,6 +252,7 @@ impl GenAlpha {
             params,
             newton,
             lin: None,
+            multiplier_resolution: Vec::new(),
         })
     }
 
@@ -296,9 +306,46 @@ impl GenAlpha {
     ) -> Result<()> {
         if let Some(l) = &lin {
             sys.factorize(l.t, &l.q, &l.v, &l.lambda, l.coef)?;
+            self.probe_multiplier_resolution(sys, &l.q)?;
         }
         self.lin = lin;
         Ok(())
+    }
+
+    /// Measures [`Self::multiplier_resolution`] on the matrix just factorised at `q`: two solves
+    /// with zero force residual and constraint residuals ±ε max|q| (all +, then alternating).
+    fn probe_multiplier_resolution<S: DynamicSystem>(
+        &mut self,
+        sys: &mut S,
+        q: &[f64],
+    ) -> Result<()> {
+        let (n, m) = (sys.num_dofs(), sys.num_constraints());
+        self.multiplier_resolution.clear();
+        self.multiplier_resolution.resize(m, 0.0);
+        if m == 0 {
+            return Ok(());
+        }
+        let e = f64::EPSILON * q.iter().fold(0.0f64, |a, x| a.max(x.abs()));
+        let mut b = vec![0.0; n];
+        let mut c = vec![0.0; m];
+        for alternate in [false, true] {
+            b.iter_mut().for_each(|x| *x = 0.0);
+            for (j, cj) in c.iter_mut().enumerate() {
+                *cj = if alternate && j % 2 == 1 { -e } else { e };
+            }
+            sys.solve(&mut b, &mut c)?;
+            for (r, cj) in self.multiplier_resolution.iter_mut().zip(&c) {
+                *r = r.max(cj.abs());
+            }
+        }
+        Ok(())
+    }
+
+    /// Resolution of the multipliers at step h (N for the spherical joints): below it a Δλ is
+    /// round-off of the constraint equations, not a Newton correction.
+    pub fn multiplier_resolution(&self, h: f64) -> Vec<f64> {
+        let sc = self.params.beta * h * h;
+        self.multiplier_resolution.iter().map(|r| r / sc).collect()
     }
 
     /// One step of size `h` from `s`. On error the Jacobian record and factorisation are as
@@ -374,6 +421,8 @@ impl GenAlpha {
         let mut last_msg = String::new();
         for attempt in 0..2 {
             // Predictor (OpenTurbine): q'' = 0, a from the recurrence, λ from the last step.
+            // (q''_{n+1} = q''_n was tried: its first correction is larger on the shells,
+            // whose accelerations oscillate from step to step.)
             let mut st = State {
                 t: t1,
                 q: s0.q.clone(),
@@ -415,6 +464,7 @@ impl GenAlpha {
                     // Record first: a failing factorisation leaves no usable matrix.
                     self.lin = None;
                     sys.factorize(t1, &st.q, &st.v, &st.lambda, coef)?;
+                    self.probe_multiplier_resolution(sys, &st.q)?;
                     self.lin = Some(Linearization {
                         t: t1,
                         q: st.q.clone(),
@@ -445,7 +495,12 @@ impl GenAlpha {
                 for j in 0..m {
                     let dl = c[j] / sc;
                     st.lambda[j] += dl;
-                    let w = opts.atol_lambda + opts.rtol * st.lambda[j].abs();
+                    // The multipliers are resolved only to the round-off of the index-3
+                    // equations, which grows as 1/h²: without this floor tiny steps never pass.
+                    let floor = MULTIPLIER_ROUNDOFF_FACTOR
+                        * self.multiplier_resolution.get(j).copied().unwrap_or(0.0)
+                        / sc;
+                    let w = opts.atol_lambda + opts.rtol * st.lambda[j].abs() + floor;
                     sum += (dl / w) * (dl / w);
                 }
                 let err = (sum / (n + m).max(1) as f64).sqrt();

@@ -189,6 +189,10 @@ pub struct Overrides {
     pub tolerance: Option<f64>,
     /// n of the n×n×6 triangle mesh of every body.
     pub mesh_level: Option<usize>,
+    /// Initial position of the pivot A (m): the whole system is translated rigidly from the
+    /// scene's explicit pivot (ground joint `position`) to this one.
+    #[serde(default)]
+    pub pivot: Option<[f64; 3]>,
 }
 
 fn check(name: &str, v: f64, ok: bool, what: &str) -> Result<()> {
@@ -280,6 +284,9 @@ impl DynamicScene {
                 }
             }
         }
+        if let Some(p) = o.pivot {
+            self.move_pivot(p)?;
+        }
         if let Some(v) = o.gravity {
             self.gravity = v;
         }
@@ -293,6 +300,109 @@ impl DynamicScene {
             self.integrator.newton.rtol = v;
         }
         self.validate()
+    }
+
+    /// The values [`Self::apply`] would override, read from the scene: `Some` where every body
+    /// has the same value (the radius of octant, cylinder and sphere maps; the mesh level of
+    /// triangle meshes and of square rectangle meshes), `None` otherwise. Applying the result
+    /// leaves the scene unchanged.
+    pub fn parameters(&self) -> Overrides {
+        fn common<T: PartialEq + Copy>(mut it: impl Iterator<Item = Option<T>>) -> Option<T> {
+            let first = it.next()??;
+            it.all(|x| x == Some(first)).then_some(first)
+        }
+        let b = &self.bodies;
+        Overrides {
+            young: common(b.iter().map(|b| Some(b.material.young))),
+            poisson: common(b.iter().map(|b| Some(b.material.poisson))),
+            density: common(b.iter().map(|b| b.material.density)),
+            radius: common(b.iter().map(|b| match (&b.map, &b.mesh) {
+                (MapSpec::Octant { radius }, MeshSpec::Triangle { side, .. }) => {
+                    // `apply` ties the side to the radius.
+                    (*side == std::f64::consts::FRAC_PI_2 * radius).then_some(*radius)
+                }
+                (MapSpec::Octant { .. }, _) => None,
+                (MapSpec::Cylinder { radius } | MapSpec::SphereRect { radius, .. }, _) => {
+                    Some(*radius)
+                }
+                _ => None,
+            })),
+            thickness: common(b.iter().map(|b| Some(b.material.thickness))),
+            gravity: Some(self.gravity),
+            rho_inf: Some(self.integrator.rho_inf),
+            max_step: Some(self.integrator.step),
+            tolerance: Some(self.integrator.newton.rtol),
+            mesh_level: common(b.iter().map(|b| match &b.mesh {
+                MeshSpec::Triangle { n, .. } => Some(*n),
+                MeshSpec::Rectangle { nx, ny, .. } if nx == ny => Some(*nx),
+                _ => None,
+            })),
+            pivot: self.pivot_position(),
+        }
+    }
+
+    /// The explicit position of the ground joint at the named point A (m), if the scene gives
+    /// one; without it the pivot is where the placed point A starts.
+    pub fn pivot_position(&self) -> Option<[f64; 3]> {
+        let a = self.points.get("A")?;
+        self.joints.iter().find_map(|j| match j {
+            JointSpec::Ground { point, position } if point == a => *position,
+            _ => None,
+        })
+    }
+
+    /// Translates the system rigidly so that the pivot A starts at `p`: explicit ground
+    /// positions and the placement targets given as positions move by p − pivot; placements
+    /// onto other bodies' points follow them.
+    fn move_pivot(&mut self, p: [f64; 3]) -> Result<()> {
+        if let Some(x) = p.iter().find(|x| !x.is_finite()) {
+            return Err(Error::Input(format!("pivot = {p:?}: {x} is not finite")));
+        }
+        let old = self.pivot_position().ok_or_else(|| {
+            Error::Input(
+                "pivot: the scene gives no explicit position of the ground joint at A (joints[..].ground.position), so the system cannot be moved to another initial pivot".into(),
+            )
+        })?;
+        if old == p {
+            return Ok(());
+        }
+        let d = [p[0] - old[0], p[1] - old[1], p[2] - old[2]];
+        for b in &mut self.bodies {
+            match &mut b.placement {
+                Some(PlacementSpec {
+                    to: TargetSpec::Position(x),
+                    ..
+                }) => {
+                    for i in 0..3 {
+                        x[i] += d[i];
+                    }
+                }
+                Some(_) => {}
+                None => {
+                    return Err(Error::Input(format!(
+                        "pivot: body \"{}\" has no placement, so it cannot be moved with the pivot",
+                        b.name
+                    )));
+                }
+            }
+        }
+        let a = self.points.get("A").cloned();
+        for j in &mut self.joints {
+            if let JointSpec::Ground {
+                point,
+                position: Some(x),
+            } = j
+            {
+                if Some(&*point) == a.as_ref() {
+                    *x = p;
+                } else {
+                    for i in 0..3 {
+                        x[i] += d[i];
+                    }
+                }
+            }
+        }
+        Ok(())
     }
 
     /// Checks values that serde cannot (ranges, names, required points).

@@ -127,9 +127,10 @@ impl ShellModel {
         f
     }
 
-    /// Strain energy W(x) = Σ_q w_q W_q dA_q.
+    /// Strain energy W(x) = Σ_q w_q W_q dA_q. The points are evaluated in parallel and summed
+    /// in point order, so the value is the same bits on every run and thread count.
     pub fn energy(&self, x: &[[f64; 3]]) -> f64 {
-        (0..self.table.num_points())
+        let parts: Vec<f64> = (0..self.table.num_points())
             .into_par_iter()
             .map_init(Vec::new, |buf, q| {
                 self.gather(q, x, buf);
@@ -143,7 +144,8 @@ impl ShellModel {
                         buf,
                     )
             })
-            .sum()
+            .collect();
+        parts.iter().sum()
     }
 
     /// Internal force f = ∂W/∂x (length 3·nodes, overwritten); returns the energy.
