@@ -192,9 +192,12 @@ def raw(s, name):
     return getattr(s.dll, name)
 
 
-def test_wrong_guid_is_refused(md, unzipped):
-    with pytest.raises(Exception):
+def test_wrong_guid_is_refused(md, unzipped, capfd):
+    # fmpy raises when fmi2Instantiate returns NULL; the FMU's log names both GUIDs.
+    with pytest.raises(Exception, match="Failed to instantiate"):
         slave(md, unzipped, guid="{00000000-0000-0000-0000-000000000000}")
+    log = capfd.readouterr().out
+    assert "Wrong GUID {00000000-0000-0000-0000-000000000000}" in log and md.guid in log, log
 
 
 def test_misuse_returns_errors_and_the_host_survives(md, unzipped, vrs):
@@ -267,8 +270,14 @@ def test_forced_panic_returns_error_and_host_survives(md, unzipped):
 def test_solver_failure_discards_and_fmpy_stops(fmu_path):
     sig = np.array([(0.0, 0.0), (0.15, 0.0), (0.2, 1e308), (1.0, 1e308)],
                    dtype=[("time", np.float64), ("force_D.x", np.float64)])
-    r = simulate_fmu(fmu_path, stop_time=1.0, output_interval=0.1, input=sig, start_values=P, timeout=20, output=["D.z"])
-    assert r["time"][-1] < 0.5, "fmpy stopped at the last successful time"
+    msgs = []
+    r = simulate_fmu(fmu_path, stop_time=1.0, output_interval=0.1, input=sig, start_values=P, timeout=20,
+                     output=["D.z"], logger=lambda *a: msgs.append(a[-1].decode() if isinstance(a[-1], bytes) else str(a[-1])))
+    # The step from 0.2 s (force 1e308 from there on) is discarded; fmpy stops at the last
+    # successful time with the state kept there.
+    assert r["time"][-1] == pytest.approx(0.2, abs=1e-12), r["time"]
+    assert np.all(np.isfinite(r["D.z"]))
+    assert any("fmi2DoStep from t = 0.2" in m and "state kept at t = 0.2" in m for m in msgs), msgs
 
 
 # ------------------------------------------------------------------ threads and other masters
@@ -301,7 +310,8 @@ def test_parallel_threads_equal_sequential(md, unzipped):
 
 
 # ------------------------------------------------------------------ the shell double pendulum
-# Default scene (n = 2 mesh, 2 ms internal steps), short end times: ~30 ms per internal step.
+# The packaged scene (n = 4 mesh, 1 ms internal steps), short end times; more master-driven
+# tests of the shell model are in test_fmu_master.py.
 
 T_END = 0.04
 
