@@ -359,6 +359,11 @@ impl Simulation {
     pub fn params(&self) -> GenAlphaParams {
         self.integ.params
     }
+    /// How finely the multipliers (N) can be resolved at step h with the current iteration
+    /// matrix (empty before the first factorization).
+    pub fn multiplier_resolution(&self, h: f64) -> Vec<f64> {
+        self.integ.multiplier_resolution(h)
+    }
 
     /// Integrates exactly from time() to time() + h with internal generalized-α steps of at most
     /// the scene's max step: fixed steps use ceil(h / h_max (1 − 1e-12)) equal substeps (so h

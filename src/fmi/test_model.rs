@@ -11,9 +11,9 @@
 //! E, ν and the mesh level are validated but do not enter a rigid model (V = 0).
 //!
 //! Constraints Φ₁ = ½(|x_B − A|² − L²), Φ₂ = ½(|x_D − x_B|² − L²); equations
-//! M q'' + Φ_qᵀ λ = f_ext, Φ(q) = 0 at t_{n+1}. The pivot A is an input held over each
-//! `advance` (the constraint uses the new value from the first internal step on); the force at D
-//! is an input held likewise. Newton stops on the weighted norm of dynamics.md §3 with
+//! M q'' + Φ_qᵀ λ = f_ext, Φ(q) = 0 at t_{n+1}. The inputs move over each `advance` as
+//! [`crate::dynamics::inputs`] describes (the pivot continuously from where it is, the force at
+//! D held or extrapolated), evaluated at the end of each internal step. Newton stops on the weighted norm of dynamics.md §3 with
 //! atol = rtol = `tolerance`; at most [`MAX_NEWTON`] iterations.
 
 use super::model::{AdvanceStats, CoSimModel, Outputs, Overrides, decode_state, encode_state};
