@@ -174,6 +174,7 @@ impl Stress {
         grads: &[[f64; 2]],
         hess: &[[f64; 3]],
         x: &[[f64; 3]],
+        membrane: bool,
     ) -> Stress {
         let cur = SurfacePoint::from_control_points(grads, hess, x);
         let q = rp.voigt_transform();
@@ -186,6 +187,7 @@ impl Stress {
         // The membrane law in packed covariant form: ε = Q e_m, so ∂W/∂e_m = Qᵀ n and
         // ∂²W/∂e_m² = Qᵀ (∂n/∂ε) Q.
         let (sm, cm, wm) = match mat.membrane_law() {
+            _ if !membrane => (V3::zeros(), M3::zeros(), 0.0),
             MembraneLaw::SaintVenantKirchhoff => {
                 let cm = h * ct;
                 let sm = cm * em;
@@ -297,7 +299,37 @@ fn add_force(f: &mut [f64], a: usize, da: f64, st: &Stress, bm: &M3, bb: &M3) {
     }
 }
 
+/// The point kernel with the membrane part optional: `membrane = false` gives bending only,
+/// for elements whose membrane energy comes from an assumed strain ([`super::assumed`]).
+/// Energy returned, force and tangent accumulated when given (as the functions above).
+#[allow(clippy::too_many_arguments)]
+pub fn point_kernel(
+    rp: &RefPoint,
+    mat: &ShellMaterial,
+    grads: &[[f64; 2]],
+    hess: &[[f64; 3]],
+    x: &[[f64; 3]],
+    f: Option<&mut [f64]>,
+    kmat: Option<&mut [f64]>,
+    membrane: bool,
+) -> f64 {
+    kernel_parts(rp, mat, grads, hess, x, f, kmat, membrane)
+}
+
 fn kernel(
+    rp: &RefPoint,
+    mat: &ShellMaterial,
+    grads: &[[f64; 2]],
+    hess: &[[f64; 3]],
+    x: &[[f64; 3]],
+    f: Option<&mut [f64]>,
+    kmat: Option<&mut [f64]>,
+) -> f64 {
+    kernel_parts(rp, mat, grads, hess, x, f, kmat, true)
+}
+
+#[allow(clippy::too_many_arguments)]
+fn kernel_parts(
     rp: &RefPoint,
     mat: &ShellMaterial,
     grads: &[[f64; 2]],
@@ -305,6 +337,7 @@ fn kernel(
     x: &[[f64; 3]],
     mut f: Option<&mut [f64]>,
     kmat: Option<&mut [f64]>,
+    membrane: bool,
 ) -> f64 {
     let k = x.len();
     let ndof = 3 * k;
@@ -312,7 +345,7 @@ fn kernel(
         assert_eq!(f.len(), ndof, "shell kernel: force buffer length");
     }
     // Lengths of grads/hess are checked by SurfacePoint::from_control_points.
-    let st = Stress::new(rp, mat, grads, hess, x);
+    let st = Stress::new(rp, mat, grads, hess, x, membrane);
     let da = rp.da();
     let energy = da * st.w;
 

@@ -6,10 +6,13 @@
 //!   ([`RefPoint`]: metric, curvature, local Cartesian frame, T0 of Eq. 17, dA).
 //! * [`material`]: [`ShellMaterial`] (E, ν, h), plane-stress C, resultants and moments.
 //! * [`element`]: energy W·dA, internal force and consistent tangent at one point.
+//! * [`assumed`]: assumed membrane strains per triangle (Regge, L² projections) against
+//!   membrane locking.
 //!
 //! Units are the caller's (consistent); signs, frames and the Voigt order [11, 22, 2·12] are
 //! documented at the top of each file.
 
+pub mod assumed;
 pub mod element;
 pub mod geometry;
 pub mod kinematics;
@@ -22,7 +25,7 @@ mod testutil;
 
 pub use element::{
     PointState, point_energy, point_energy_force, point_energy_force_tangent, point_force,
-    point_force_tangent, point_state,
+    point_force_tangent, point_kernel, point_state,
 };
 pub use kinematics::{RefPoint, SurfacePoint};
 pub use material::{MembraneLaw, ShellMaterial};

@@ -4,7 +4,8 @@
 //! Unknowns are the current control points `x_a ∈ R³` (3 DOFs per node, DOF = 3a + i).
 //! The reference configuration `X_a` is fixed; forces are ∂W/∂x (internal force, no sign flip).
 
-use super::element::{point_energy, point_energy_force, point_energy_force_tangent};
+use super::assumed::{AssumedMembrane, MembraneStrain};
+use super::element::point_kernel;
 use super::kinematics::RefPoint;
 use super::material::ShellMaterial;
 use crate::basis::table::BasisTable;
@@ -21,6 +22,8 @@ pub struct ShellModel {
     pub x0: Vec<[f64; 3]>,
     refs: Vec<RefPoint>,
     pattern: Arc<DofPattern>,
+    /// Assumed membrane strain (None: the exact strain at every point).
+    membrane: Option<AssumedMembrane>,
 }
 
 impl ShellModel {
@@ -54,7 +57,25 @@ impl ShellModel {
             x0,
             refs: refs?,
             pattern,
+            membrane: None,
         })
+    }
+
+    /// Uses the assumed membrane strain `variant` ([`super::assumed`]); `basis` is the basis
+    /// the table was built on (for the edge points of the Regge variant).
+    pub fn with_membrane_strain(
+        mut self,
+        variant: MembraneStrain,
+        basis: &dyn crate::basis::Basis,
+    ) -> Result<ShellModel> {
+        self.membrane = AssumedMembrane::build(variant, basis, &self.table, &self.x0)?;
+        Ok(self)
+    }
+
+    pub fn membrane_strain(&self) -> MembraneStrain {
+        self.membrane
+            .as_ref()
+            .map_or(MembraneStrain::Exact, |m| m.variant)
     }
 
     pub fn num_nodes(&self) -> usize {
@@ -130,22 +151,45 @@ impl ShellModel {
     /// Strain energy W(x) = Σ_q w_q W_q dA_q. The points are evaluated in parallel and summed
     /// in point order, so the value is the same bits on every run and thread count.
     pub fn energy(&self, x: &[[f64; 3]]) -> f64 {
+        let exact = self.membrane.is_none();
         let parts: Vec<f64> = (0..self.table.num_points())
             .into_par_iter()
             .map_init(Vec::new, |buf, q| {
                 self.gather(q, x, buf);
                 let fr = self.table.functions_at(q);
                 self.table.qp_w[q]
-                    * point_energy(
+                    * point_kernel(
                         &self.refs[q],
                         &self.material,
                         &self.table.grad[fr.clone()],
                         &self.table.hess[fr],
                         buf,
+                        None,
+                        None,
+                        exact,
                     )
             })
             .collect();
-        parts.iter().sum()
+        let mut w: f64 = parts.iter().sum();
+        if let Some(am) = &self.membrane {
+            let el: Vec<f64> = (0..self.table.num_elements())
+                .into_par_iter()
+                .map_init(Vec::new, |scr, t| {
+                    am.element(
+                        t,
+                        &self.table,
+                        &self.refs,
+                        &self.material,
+                        x,
+                        None,
+                        None,
+                        scr,
+                    )
+                })
+                .collect();
+            w += el.iter().sum::<f64>();
+        }
+        w
     }
 
     /// Internal force f = ∂W/∂x (length 3·nodes, overwritten); returns the energy.
@@ -154,8 +198,8 @@ impl ShellModel {
         let parts: Vec<(f64, Vec<f64>)> = (0..tab.num_elements())
             .into_par_iter()
             .map_init(
-                || (Vec::new(), Vec::new()),
-                |(buf, fl), t| {
+                || (Vec::new(), Vec::new(), Vec::new()),
+                |(buf, fl, buf2), t| {
                     let nloc = tab.elem_nodes[t].len();
                     let mut fe = vec![0.0; 3 * nloc];
                     let mut w = 0.0;
@@ -166,13 +210,15 @@ impl ShellModel {
                         fl.clear();
                         fl.resize(3 * k, 0.0);
                         w += tab.qp_w[q]
-                            * point_energy_force(
+                            * point_kernel(
                                 &self.refs[q],
                                 &self.material,
                                 &tab.grad[fr.clone()],
                                 &tab.hess[fr.clone()],
                                 buf,
-                                fl,
+                                Some(fl),
+                                None,
+                                self.membrane.is_none(),
                             );
                         for (i, e) in fr.enumerate() {
                             let li = tab.local[e] as usize;
@@ -180,6 +226,18 @@ impl ShellModel {
                                 fe[3 * li + c] += tab.qp_w[q] * fl[3 * i + c];
                             }
                         }
+                    }
+                    if let Some(am) = &self.membrane {
+                        w += am.element(
+                            t,
+                            tab,
+                            &self.refs,
+                            &self.material,
+                            x,
+                            Some(&mut fe),
+                            None,
+                            buf2,
+                        );
                     }
                     (w, fe)
                 },
@@ -239,14 +297,15 @@ impl ShellModel {
                     kl.resize(9 * k * k, 0.0);
                     let wq = tab.qp_w[q];
                     w += wq
-                        * point_energy_force_tangent(
+                        * point_kernel(
                             &self.refs[q],
                             &self.material,
                             &tab.grad[fr.clone()],
                             &tab.hess[fr.clone()],
                             &buf,
-                            &mut fl,
-                            &mut kl,
+                            Some(&mut fl),
+                            Some(&mut kl),
+                            self.membrane.is_none(),
                         );
                     locs.clear();
                     locs.extend(fr.clone().map(|e| tab.local[e] as usize));
@@ -291,6 +350,10 @@ impl ShellModel {
                             }
                         }
                     }
+                }
+                if let Some(am) = &self.membrane {
+                    let mut scr = Vec::new();
+                    w += am.element(t, tab, &self.refs, &self.material, x, Some(fe), Some(ke), &mut scr);
                 }
                 if !w.is_finite() {
                     return Err(Error::Input(format!(
