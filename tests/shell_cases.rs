@@ -1,23 +1,12 @@
 //! Coarse-mesh versions of the paper's shell cases (seconds). The full mesh sequences are run by
 //! `rkdms paper CASE --out docs/paper`; the tolerances below come from those measured tables.
-use rkdms::cases::{hemisphere, plate_hole, pullout_cylinder};
+//! The values on mid-size meshes are pinned to the committed tables in `tests/paper_tables.rs`
+//! (which also holds the plate with a hole).
+use rkdms::cases::{hemisphere, pullout_cylinder};
 use rkdms::study::basis::{BasisKind, Config};
 
 fn dms() -> Config {
     Config::new(BasisKind::Dms, 0.4, "cells-deg2")
-}
-
-/// Plate with a hole, default DMS: the L² stress error rate between N = 8 and N = 16 (measured
-/// 1.78; 1.81 between 16 and 32, the acceptance pair, in docs/paper/plate-hole.md).
-#[test]
-fn plate_hole_default_basis_converges_at_nearly_second_order() {
-    let rows = plate_hole::run(&[dms()], &[8, 16], &mut |_| {}).unwrap();
-    assert_eq!(rows.len(), 2);
-    let rate = rows[1].rate.unwrap();
-    assert!(rate > 1.7, "rate {rate}");
-    // Absolute error at N = 16 (measured 0.186) below the paper's plain-DMS value 0.217894.
-    let e = rows[1].l2_stress_error.unwrap();
-    assert!(e < 0.217894, "error {e}");
 }
 
 /// Pull-out cylinder on the coarsest mesh of the sequence (6 × 4 × 2): the arc-length path lands
