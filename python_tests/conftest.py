@@ -1,5 +1,7 @@
 """Shared fixtures: the FMU under test (RKDMS_FMU or target/fmu/rkdms.fmu, built by
-`rkdms fmu`) and its variable table read from modelDescription.xml."""
+`rkdms fmu`) and its variable table read from modelDescription.xml. With
+RKDMS_REQUIRE_FMI_TOOLS=1 (set by scripts/test.sh) a skipped test fails: a master that cannot
+be imported must not pass silently."""
 import os
 import pathlib
 
@@ -31,6 +33,26 @@ def vrs(md):
 def unzipped(fmu_path, tmp_path_factory):
     from fmpy import extract
     return extract(fmu_path, unzipdir=str(tmp_path_factory.mktemp("fmu")))
+
+
+def _skips_fail():
+    return os.environ.get("RKDMS_REQUIRE_FMI_TOOLS") == "1"
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item, call):
+    rep = (yield).get_result()
+    if rep.skipped and _skips_fail() and not hasattr(rep, "wasxfail"):
+        rep.outcome = "failed"
+        rep.longrepr = f"skipped, but RKDMS_REQUIRE_FMI_TOOLS=1 forbids skips: {rep.longrepr}"
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_make_collect_report(collector):
+    rep = (yield).get_result()
+    if rep.skipped and _skips_fail():
+        rep.outcome = "failed"
+        rep.longrepr = f"skipped, but RKDMS_REQUIRE_FMI_TOOLS=1 forbids skips: {rep.longrepr}"
 
 
 _KEEP = []

@@ -35,7 +35,7 @@ fi
 # The ecospy wheel loses the exec bit of its helper binaries.
 chmod +x target/venv/lib/python3*/site-packages/ecospy/binaries/{ecos,proxyfmu} 2>/dev/null || true
 
-export RKDMS_REQUIRE_FMI_TOOLS=1   # tests/fmi_c.rs must not skip here
+export RKDMS_REQUIRE_FMI_TOOLS=1   # tests/fmi_c.rs must not skip here, nor any python_tests test (conftest.py)
 cargo test --release 2>&1
 
 # The FMU from the release build, then the masters.

@@ -44,9 +44,45 @@ fn study_basis_quick_prints_the_documented_json() {
             .filter(|r| r["problem"] == "plate-hole")
             .all(|r| r["error"].is_f64())
     );
-    for key in ["basis", "offset", "quadrature"] {
-        assert!(v["default"].get(key).is_some());
+    // The default it prints is the library's default ...
+    let d = &v["default"];
+    assert_eq!(d["basis"], "dms");
+    assert_eq!(
+        d["offset"].as_f64(),
+        Some(rkdms::basis::knots::KnotParams::default().offset)
+    );
+    assert_eq!(
+        d["quadrature"].as_str(),
+        Some(rkdms::quadrature::Rule::default().to_string().as_str())
+    );
+    // ... and the errors it prints for it are the library's, for every problem of the grid.
+    let cfg = rkdms::study::basis::Config::new(
+        rkdms::study::basis::BasisKind::Dms,
+        rkdms::basis::knots::KnotParams::default().offset,
+        &rkdms::quadrature::Rule::default().to_string(),
+    );
+    let mut checked = 0;
+    for r in rows.iter().filter(|r| {
+        r["basis"] == "dms"
+            && r["offset"].as_f64() == Some(cfg.offset)
+            && r["quadrature"] == d["quadrature"]
+    }) {
+        let problem: &'static str = match r["problem"].as_str().unwrap() {
+            "ss-plate" => "ss-plate",
+            "clamped-plate" => "clamped-plate",
+            _ => "plate-hole",
+        };
+        let n = r["n"].as_u64().unwrap() as usize;
+        let lib = rkdms::study::basis::solve_problem(&cfg, problem, n);
+        assert_eq!(r["dofs"].as_u64(), Some(lib.dofs as u64), "{r}");
+        let (cli, lib) = (r["error"].as_f64().unwrap(), lib.error.unwrap());
+        assert!(
+            (cli / lib - 1.0).abs() < 1e-12,
+            "{problem} n = {n}: {cli} vs {lib}"
+        );
+        checked += 1;
     }
+    assert!(checked >= 3, "{checked} rows of the default configuration");
     assert!(v["properties"].as_array().unwrap().len() >= 4);
     assert!(dir.join("basis.json").exists() && dir.join("basis.md").exists());
     std::fs::remove_dir_all(&dir).ok();
@@ -65,10 +101,39 @@ fn bench_basis_reports_times() {
     );
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let rows = v.as_array().unwrap();
-    assert!(
-        rows.iter()
-            .all(|r| r["ns_per_point_1t"].as_f64().unwrap() > 0.0)
-    );
+    // The paper's configurations and the default rule are among the rows.
+    for (basis, rule) in [
+        ("rkdms", "paper"),
+        ("bezier", "paper"),
+        (
+            "dms",
+            rkdms::quadrature::Rule::default().to_string().as_str(),
+        ),
+    ] {
+        assert!(
+            rows.iter()
+                .any(|r| r["basis"] == basis && r["quadrature"] == rule),
+            "no {basis} {rule} row"
+        );
+    }
+    let f = |r: &serde_json::Value, k: &str| r[k].as_f64().unwrap_or_else(|| panic!("{k}: {r}"));
+    for r in rows {
+        // n = 2: 2 n² triangles; the paper's rule has 27 points per element.
+        assert_eq!(r["elements"], 8, "{r}");
+        if r["quadrature"] == "paper" {
+            assert_eq!(f(r, "points_per_element"), 27.0);
+        }
+        // The times are positive and the derived columns are those times: µs per element =
+        // ns per point × points per element, speedup = one-thread / all-thread time per point.
+        let (t1, ta) = (f(r, "ns_per_point_1t"), f(r, "ns_per_point_all"));
+        assert!(
+            t1 > 0.0 && ta > 0.0 && t1.is_finite() && ta.is_finite(),
+            "{r}"
+        );
+        let us = t1 * f(r, "points_per_element") * 1e-3;
+        assert!((f(r, "us_per_element_1t") / us - 1.0).abs() < 1e-9, "{r}");
+        assert!((f(r, "speedup") / (t1 / ta) - 1.0).abs() < 1e-9, "{r}");
+    }
 }
 
 #[test]

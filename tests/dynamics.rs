@@ -29,7 +29,6 @@ fn with(o: Overrides) -> DynamicScene {
 fn octant_mass_properties_match_closed_forms() {
     let (rho, h, r) = (7810.0, 0.01, 0.5);
     let m = rho * h * std::f64::consts::PI * r * r / 2.0;
-    assert!((m - 30.670).abs() < 5e-4);
     let mut prev: Option<[f64; 3]> = None;
     for n in mesh_levels() {
         let mut s = with(Overrides {
@@ -143,10 +142,11 @@ fn advance_hits_end_times_exactly_and_keeps_joints() {
     assert!(o.pos_a.iter().all(|x| x.abs() <= 1e-10));
     // The bodies fall: D moves down, kinetic energy grows from the lost potential.
     assert!(o.pos_d[2] < -1e-3 && o.kinetic > 0.0 && o.gravity_potential < o0.gravity_potential);
-    // Energy: T + U + V stays within 1% of m g R after 0.1 s.
+    // Energy: T + U + V after 0.1 s, measured −1.48e-7 m g R; bound 3e-7 m g R (margin 2).
     let mgr = sim.mb.total_mass() * 9.81 * 0.5;
+    println!("ΔE / (m g R) = {:.3e}", (o.total - o0.total) / mgr);
     assert!(
-        (o.total - o0.total).abs() < 1e-2 * mgr,
+        (o.total - o0.total).abs() < 3e-7 * mgr,
         "{} vs {}",
         o.total,
         o0.total
@@ -374,22 +374,56 @@ fn simulation_is_send() {
 }
 
 /// Adaptive internal steps through the Simulation API: the end time is hit exactly and the
-/// joints hold.
+/// joints hold; with a tolerance that the maximum step (2 ms) already meets the controller takes
+/// maximum steps, and with a tight one it refines and lands closer to a fine fixed-step run.
 #[test]
 fn adaptive_advance_hits_the_end_time() {
-    let mut s = small();
-    s.integrator.adaptive = Some(rkdms::integrator::Adaptive {
-        atol: 1e-5,
-        rtol: 1e-4,
-        h_min: 1e-7,
-    });
-    let mut sim = Simulation::from_scene(&s, Path::new(".")).unwrap();
+    let adaptive = |rtol: f64| {
+        let mut s = small();
+        s.integrator.adaptive = Some(rkdms::integrator::Adaptive {
+            atol: 0.1 * rtol,
+            rtol,
+            h_min: 1e-9,
+        });
+        s.integrator.newton.rtol = 1e-10;
+        s.integrator.newton.atol = 1e-12;
+        Simulation::from_scene(&s, Path::new(".")).unwrap()
+    };
+    let mut sim = adaptive(1e-4);
     let st = sim.advance(0.013).unwrap();
-    assert!(st.steps >= 7, "{st:?}");
+    // Measured: 7 steps = ceil(0.013 / 0.002), the step limit (the last one split to land).
+    assert_eq!(st.steps, 7, "{st:?}");
     assert_eq!(sim.time(), 0.013);
     sim.advance(0.007).unwrap();
     assert_eq!(sim.time(), 0.013 + 0.007);
     assert!(sim.outputs().constraint_violation <= 1e-10);
+    // Accuracy over 0.05 s against fixed steps of 0.1 ms (their own error is ~(0.1/2)² of the
+    // 2 ms one, ~1e-8 m).
+    let mut fine = small();
+    fine.integrator.step = 1e-4;
+    fine.integrator.newton.rtol = 1e-10;
+    fine.integrator.newton.atol = 1e-12;
+    let mut reference = Simulation::from_scene(&fine, Path::new(".")).unwrap();
+    reference.advance(0.05).unwrap();
+    let d_ref = reference.outputs().pos_d;
+    let run = |rtol: f64| {
+        let mut sim = adaptive(rtol);
+        let st = sim.advance(0.05).unwrap();
+        assert_eq!(sim.time(), 0.05);
+        let d = sim.outputs().pos_d;
+        let err = (0..3).map(|c| (d[c] - d_ref[c]).abs()).fold(0.0, f64::max);
+        (st.steps, err)
+    };
+    let (n_loose, e_loose) = run(1e-4);
+    let (n_tight, e_tight) = run(1e-7);
+    println!(
+        "rtol 1e-4: {n_loose} steps, |Δx_D| {e_loose:.2e} m; rtol 1e-7: {n_tight} steps, {e_tight:.2e} m"
+    );
+    // Measured: 25 steps (the 2 ms limit), 2.8e-6 m; 75 steps, 1.0e-6 m. Bounds: 25 exactly,
+    // more than 50, and the tight error below half the loose one (measured ratio 0.36).
+    assert_eq!(n_loose, 25);
+    assert!(n_tight > 50, "{n_tight}");
+    assert!(e_tight < 0.5 * e_loose, "{e_tight} vs {e_loose}");
 }
 
 /// The rigid reference on its own: from rest, RK4 keeps T + V and the vertical angular

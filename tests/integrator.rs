@@ -413,8 +413,10 @@ fn spring_mass_chain_mode_and_reaction_second_order() {
     }
 }
 
-/// Adaptive steps: fewer steps than the fixed step of the same accuracy on the pendulum, the
-/// error controlled by the tolerance (tighter tolerance, smaller error).
+/// Adaptive steps on the pendulum: the error is controlled by the tolerance (tighter tolerance,
+/// smaller error, more steps, at the rate the O(h³) local error estimate implies). Adaptivity does
+/// not save steps on this smooth motion: fixed steps of the same count (13 and 72) measured
+/// errors 5.5e-3 and 1.8e-4, smaller than the adaptive ones, so no such claim is made.
 #[test]
 fn adaptive_steps_follow_the_tolerance() {
     use rkdms::integrator::Adaptive;
@@ -461,7 +463,12 @@ fn adaptive_steps_follow_the_tolerance() {
         errs.push((s.q[0].powi(2) + (s.q[1] + L).powi(2)).sqrt());
         counts.push(steps);
     }
-    assert!(errs[1] < 0.1 * errs[0], "{errs:?}");
-    assert!(counts[1] > counts[0], "{counts:?}");
-    assert!(errs[1] < 1e-3, "{errs:?}");
+    println!("rtol 1e-3, 1e-5: errors {errs:?}, steps {counts:?}");
+    // Measured: errors 1.51e-2 and 2.95e-4 (ratio 51), steps 13 and 72 (ratio 5.5; the local
+    // error estimate is O(h³), so h ∝ tol^(1/3) and 100^(1/3) = 4.6). Bounds: error ratio > 30,
+    // step ratio within 4–7, the tight error below 6e-4 (margin 2).
+    let (er, cr) = (errs[0] / errs[1], counts[1] as f64 / counts[0] as f64);
+    assert!(er > 30.0, "{errs:?}");
+    assert!((4.0..7.0).contains(&cr), "{counts:?}");
+    assert!(errs[1] < 6e-4, "{errs:?}");
 }

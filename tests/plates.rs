@@ -85,10 +85,14 @@ fn clamped_conditions_hold_along_the_whole_edge() {
         worst.0 < 1e-12 * wc && worst.1 < 1e-11 * wc,
         "boundary residuals {worst:?} (w_c = {wc})"
     );
-    // A conforming C¹ discretisation is stiff on coarse meshes: 0 < w_c < exact.
+    // A conforming C¹ discretisation is stiff on coarse meshes: 0 < w_c < exact. Measured
+    // w_c / exact = 0.601503 on this 6×6×2 mesh (offset 0.25, cells-deg2); bound: that value
+    // within 0.5 % (a 2 % change of the bending stiffness moves it by 2 %).
+    let ratio = wc / CLAMPED_SQUARE_CENTRE;
+    println!("w_c / exact = {ratio:.6}");
     assert!(
-        wc > 0.3 * CLAMPED_SQUARE_CENTRE && wc < 1.02 * CLAMPED_SQUARE_CENTRE,
-        "w_c = {wc}"
+        (ratio / 0.601503 - 1.0).abs() < 5e-3,
+        "w_c = {wc}, ratio {ratio}"
     );
 }
 
@@ -151,7 +155,10 @@ fn free_plate_has_exactly_three_rigid_modes_with_exact_integration() {
     let m = built.table(&"cells-deg4".parse().unwrap()).unwrap();
     let (zero, l4) = free_plate_modes(built.basis(), &k, &m).unwrap();
     assert_eq!(zero, 3, "DMS exact integration: λ₄ = {l4}");
-    assert!(l4 > 200.0, "λ₄ = {l4} (continuum value ≈ 250)");
+    // First elastic eigenvalue (continuum value ≈ 250): measured λ₄ = 261.663 on this 4×4×2
+    // mesh; bound: within 0.5 % of it.
+    println!("λ₄ = {l4}");
+    assert!((l4 / 261.663 - 1.0).abs() < 5e-3, "λ₄ = {l4}");
     // The C⁰ Bézier basis: piecewise-linear functions carry no bending energy.
     let built = Built::new(&cfg(BasisKind::Bezier, 0.0, "gauss-deg4"), mesh.clone()).unwrap();
     let k = built.table(&"gauss-deg4".parse().unwrap()).unwrap();

@@ -105,10 +105,13 @@ fn small_load_limit_equals_the_linear_plate() {
         (w_shell / w_plate - 1.0).abs() < 1e-5,
         "shell {w_shell:e} vs plate {w_plate:e}"
     );
-    // And both near the Timoshenko slope w/h = 0.020245 q̄: measured 0.01866 on this 6×6×2
-    // quarter (−7.8 %, the coarse-mesh stiffness of the basis study; 16×16 full plate: −3.9 %).
+    // And both near the Timoshenko slope w/h = 0.020245 q̄: measured 0.92186 of it on this
+    // 6×6×2 quarter (−7.81 %, the coarse-mesh stiffness of the basis study; 16×16 full plate:
+    // −3.9 %). Bound: that ratio within 0.5 %.
+    let slope = w_plate / qbar / 0.020245;
+    println!("slope / Timoshenko = {slope:.5}");
     assert!(
-        (w_plate / qbar / 0.020245 - 1.0).abs() < 0.1,
+        (slope / 0.92186 - 1.0).abs() < 5e-3,
         "w/h per q̄ = {}",
         w_plate / qbar
     );
@@ -143,8 +146,9 @@ fn large_deflection_stiffens_below_the_linear_line() {
         );
         last = w;
     }
-    // Reference 2.2507 (ABAQUS 1600 S4R, paper Fig. 18); a 6×6 quarter is coarse: within 5 %.
-    assert!((last / 2.2507 - 1.0).abs() < 0.05, "w/h at q̄ = 375: {last}");
+    // Reference 2.2507 (ABAQUS 1600 S4R, paper Fig. 18); a 6×6 quarter (dead load, svk,
+    // cells-deg4) is coarse: measured 2.1543 (−4.28 %). Bound: that value within 0.5 %.
+    assert!((last / 2.1543 - 1.0).abs() < 5e-3, "w/h at q̄ = 375: {last}");
     eprintln!("w/h at q̄ = 375 on a 6×6×2 quarter: {last:.4} (reference 2.2507)");
 }
 
@@ -161,15 +165,21 @@ fn follower_pressure_deflects_more_than_dead_load() {
     let (dead, _) = plate.run(300.0, 100.0, false).unwrap();
     let (follow, _) = plate.run(300.0, 100.0, true).unwrap();
     let (wd, wf) = (dead.last().unwrap().1, follow.last().unwrap().1);
-    // At small load both agree (the normal is still vertical) ...
+    // At small load (q̄ = 100) both nearly agree (the normal is still nearly vertical):
+    // measured dead/follower − 1 = −3.73e-3; bound −3.73e-3 ± 5e-4 ...
+    assert_eq!((dead[1].0, follow[1].0), (100.0, 100.0));
+    let small = dead[1].1 / follow[1].1 - 1.0;
+    // ... at large deflection (q̄ = 300) the follower load, tilted outwards, deflects the centre
+    // more: measured follower/dead − 1 = 9.29e-3; bound 9.29e-3 ± 5e-4.
+    let large = wf / wd - 1.0;
+    println!("q̄ = 100: dead/follower − 1 = {small:.3e}; q̄ = 300: follower/dead − 1 = {large:.3e}");
     assert!(
-        (dead[1].1 / follow[1].1 - 1.0).abs() < 0.02,
+        (small + 3.73e-3).abs() < 5e-4,
         "{} vs {}",
         dead[1].1,
         follow[1].1
     );
-    // ... at large deflection the follower load, tilted outwards, deflects the centre more.
-    assert!(wf > wd && wf < 1.05 * wd, "dead {wd}, follower {wf}");
+    assert!((large - 9.29e-3).abs() < 5e-4, "dead {wd}, follower {wf}");
 }
 
 /// The membrane law matters only once the membrane strain is finite: at small load the three
@@ -195,8 +205,9 @@ fn membrane_laws_agree_at_small_load_and_order_by_tension_softness() {
     assert!(w_svk < w_biot && w_biot < w_hen, "{w_svk} {w_biot} {w_hen}");
     // Relative membrane softness biot : hencky = 1.5 : 3 against svk, so the deflection gaps
     // should be in about that ratio (1:2).
+    // Measured 2.06 on 4×4×2; bound 2.06 ± 0.05.
     let ratio = (w_hen - w_svk) / (w_biot - w_svk);
-    assert!((1.6..2.4).contains(&ratio), "gap ratio {ratio}");
+    assert!((2.01..2.11).contains(&ratio), "gap ratio {ratio}");
     eprintln!(
         "w/h at q̄ = 375, 4×4×2: svk {w_svk:.4}, biot {w_biot:.4}, hencky {w_hen:.4}; gap ratio {ratio:.2}"
     );
