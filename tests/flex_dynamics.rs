@@ -185,8 +185,9 @@ fn free_octant_vibrates_with_the_period_of_the_k_m_eigenvalue() {
         "ω = {omega:.6} rad/s, T = {period:.9e} s, T̄ (gen-α, h = T/50) = {discrete:.9e} s (T̄/T − 1 = {elongation:.3e}); measured {measured:.9e} s: vs T̄ {e_disc:.2e}, vs T {:.3e}",
         measured / period - 1.0
     );
-    // Measured T_meas/T̄ − 1 = −1.15e-6; bound 1e-5 (margin ~9). For scale: a 2 % error in K
-    // moves the period by 1 %, the step's period elongation is 1.3e-3.
+    // Measured T_meas/T̄ − 1 = −1.15e-6; bound 1e-5 (margin ~9). For scale: the step's period
+    // elongation is 1.3e-3, and an internal force 2 % stiffer than its tangent K (or a mass
+    // matrix in the residual other than M) would move the period by 1 %.
     assert!(
         e_disc.abs() < 1e-5,
         "measured {measured} vs discrete {discrete}"
@@ -196,10 +197,19 @@ fn free_octant_vibrates_with_the_period_of_the_k_m_eigenvalue() {
         ((measured / period - 1.0) - elongation).abs() < 1e-5,
         "{measured} vs {period}"
     );
-    // And that elongation is what it should be at Ω = ωh = 2π/50, of order Ω²/12 (1.3e-3).
+    // The amplification-matrix period itself: for ρ∞ = 1 the recurrence is the trapezoidal rule,
+    // ω̄h = 2 atan(ωh/2) exactly; for ρ∞ = 0.9 the elongation is close to the trapezoidal Ω²/12
+    // (measured 1.331e-3 = 1.011 Ω²/12 at Ω = ωh = 2π/50; bound within 3 % of Ω²/12).
     let big_omega = omega * h;
+    let trap = discrete_omega(&GenAlphaParams::from_rho_inf(1.0).unwrap(), omega, h) * h;
     assert!(
-        elongation > 0.0 && elongation < big_omega * big_omega / 6.0,
+        // Measured difference 3.1e-12 (the 3 × 3 eigensolver's round-off); bound 1e-10.
+        (trap - 2.0 * (big_omega / 2.0).atan()).abs() < 1e-10,
+        "{trap} vs {}",
+        2.0 * (big_omega / 2.0).atan()
+    );
+    assert!(
+        (elongation / (big_omega * big_omega / 12.0) - 1.0).abs() < 0.03,
         "{elongation}"
     );
 }
