@@ -20,12 +20,20 @@ fn pullout_cylinder_coarse_mesh_reaches_p_max_below_the_reference() {
     let last = rows.last().unwrap();
     assert!((last.load_factor - 1.0).abs() < 1e-12);
     assert!(last.ua > 0.0 && last.ub > 0.0 && last.uc > 0.0);
-    for (v, r, tol) in [
-        (last.ua, pullout_cylinder::REF_UA, 0.35),
-        (last.ub, pullout_cylinder::REF_UB, 0.35),
-        (last.uc, pullout_cylinder::REF_UC, 0.10),
+    // docs/paper/pull-out-cylinder.json, row dms 6x4x2 at P_max (run there with --arc 0.2; the
+    // end state does not depend on the path on this mesh): 1.99110 / 3.34629 / 3.15753,
+    // −28.1 % / −26.5 % / −3.4 % from Sze. Measured here with arc 0.3: the same to 6 digits.
+    // Bound: within 0.5 % of the table.
+    println!(
+        "6x4x2: w_A {:.6}, -u_B {:.6}, -u_C {:.6}",
+        last.ua, last.ub, last.uc
+    );
+    for (v, t) in [
+        (last.ua, 1.9911033412179968),
+        (last.ub, 3.3462947800792273),
+        (last.uc, 3.157534124128478),
     ] {
-        assert!((v / r - 1.0).abs() < tol, "{v} vs {r}");
+        assert!((v / t - 1.0).abs() < 5e-3, "{v} vs table {t}");
     }
     // Coarse meshes are stiff: the load point moves less than the reference.
     assert!(last.ua < pullout_cylinder::REF_UA && last.ub < pullout_cylinder::REF_UB);
@@ -46,6 +54,13 @@ fn hemisphere_hole_coarse_mesh_runs_to_full_load_with_symmetry_and_vertical_fix(
     assert!((last.load - hemisphere::P_MAX).abs() < 1e-9);
     assert!(last.ua > 0.0 && last.ub > 0.0, "{} {}", last.ua, last.ub);
     assert!(last.ub_z.abs() < 1e-9, "vertical at B {}", last.ub_z);
+    // docs/paper/hemisphere-hole.json, row dms 4x4x2 at P = 400 (run there with --step 50):
+    // radial 0.465960 / 0.549339, measured here with step 100: the same to 6 digits. Bound:
+    // within 0.5 % of the table.
+    println!("4x4x2: uA {:.6}, uB {:.6}", last.ua, last.ub);
+    for (v, t) in [(last.ua, 0.4659604954653914), (last.ub, 0.5493392571789207)] {
+        assert!((v / t - 1.0).abs() < 5e-3, "{v} vs table {t}");
+    }
     // Below the converged radial values (locking), above the paper's coarse totals.
     assert!(last.ua < hemisphere::SZE_UA && last.ub < hemisphere::SZE_UB);
     assert!(last.ua_total > 0.3638 && last.ub_total > 0.3916);
