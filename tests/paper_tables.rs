@@ -3,13 +3,17 @@
 //! Each test reads its row from the committed JSON (so that a change of a value must change the
 //! table in the same commit, and the two cannot drift apart silently), reruns that row with the
 //! parameters of the command recorded in the table (`"command"`), and asserts
-//! * our value equals the table's within 0.5 % (the runs are deterministic: measured agreement
-//!   is 1e-12 or better; the 0.5 % leaves room for another BLAS/CPU ordering and nothing more),
+//! * our value equals the table's within 0.5 % (the tolerance issue 18 asks for; the runs are
+//!   deterministic and the measured difference is 0 on this machine),
 //! * the error against the reference the table names is the error the table states, within the
 //!   same 0.5 % of the reference (and the table's reference equals the library's constant).
 //!
 //! The coarse-mesh tests of `tests/shell_cases.rs` check the qualitative behaviour (monotonic
 //! paths, symmetry); these pin the numbers the README quotes.
+//!
+//! Sensitivity, measured by scaling the bending stiffness by 1.02: the hemispheres' uB move by
+//! −0.51 / −0.55 / −0.60 % (hole / rect / tri) and fail, while the membrane-dominated clamped
+//! plate (−0.22 %) and pull-out cylinder (−0.09 … −0.16 %) stay inside 0.5 %.
 use rkdms::cases::{clamped_plate, hemisphere, plate_hole, pullout_cylinder};
 use rkdms::study::basis::{BasisKind, Config};
 use serde_json::Value;
@@ -75,7 +79,7 @@ fn dms(rule: &str) -> Config {
 /// Plate with a hole (§5.1), default DMS (cells-deg2), N = 8 and 16: the L² stress errors and
 /// the rate between them pinned to `docs/paper/plate-hole.json` (0.5977, 0.1862, rate 1.781);
 /// the error at N = 16 below the paper's plain-DMS value there (0.217894, Table 2), which the
-/// table records beside ours. About 4 s.
+/// table records beside ours. 2.2 s in release on an idle core.
 #[test]
 fn plate_hole_pins_the_committed_table() {
     let t = table("plate-hole.json");
@@ -111,7 +115,7 @@ fn plate_hole_pins_the_committed_table() {
 /// Clamped plate (§5.2), follower pressure, q̄ = 375, cells-deg2: the paper's St. Venant-Kirchhoff
 /// law on mesh II (table `clamped-plate.json` row II: 2.2100, −1.81 % from ABAQUS 2.2507), and
 /// the Biot law on mesh III, the README's headline (`clamped-plate-biot/clamped-plate.json` row
-/// III: 2.2516, +0.04 %). About 5 s + 20 s.
+/// III: 2.2516, +0.04 %). 4.8 s + 23 s in release on an idle core.
 #[test]
 fn clamped_plate_pins_the_committed_tables() {
     use clamped_plate::{ClampedPlate, QBAR_FINAL, W_FINAL_REF};
@@ -163,7 +167,8 @@ fn clamped_plate_pins_the_committed_tables() {
 
 /// Pull-out cylinder (§5.3) on 24 × 16 × 2 with cells-deg1 and arc 0.3
 /// (`pull-out-cylinder-deg1/pull-out-cylinder.json`: 2.6436 / 4.4815 / 3.3390 at P_max,
-/// −4.50 % / −1.53 % / +2.14 % from Sze 2.768 / 4.551 / 3.269).
+/// −4.50 % / −1.53 % / +2.14 % from Sze 2.768 / 4.551 / 3.269). 46 s in release on an idle core,
+/// the longest of these tests.
 #[test]
 fn pullout_cylinder_pins_the_committed_table() {
     use pullout_cylinder::{REF_UA, REF_UB, REF_UC};
@@ -251,7 +256,7 @@ fn hemisphere_case(v: hemisphere::Variant, file: &str, n: usize) {
 
 /// Hemisphere with the 18° hole (§5.4, Table 4), 16 × 16 × 2
 /// (`hemisphere-hole-deg1/hemisphere-hole.json`: radial 3.3454 / 6.0252, −17.7 % / −26.3 % from
-/// Sze 4.067 / 8.178; totals 4.8052 / 6.0252 against S4R 5.5211 / 8.152).
+/// Sze 4.067 / 8.178; totals 4.8052 / 6.0252 against S4R 5.5211 / 8.152). 7.3 s.
 #[test]
 fn hemisphere_hole_pins_the_committed_table() {
     hemisphere_case(
@@ -263,7 +268,7 @@ fn hemisphere_hole_pins_the_committed_table() {
 
 /// Full hemisphere on the rectangle map (Table 5), 16 × 16 × 2
 /// (`hemisphere-rect-deg1/hemisphere-rect.json`: radial 3.2337 / 5.5748; totals 4.7279 / 5.5748
-/// against S4R 5.5850 / 8.1278).
+/// against S4R 5.5850 / 8.1278). 9.1 s.
 #[test]
 fn hemisphere_rect_pins_the_committed_table() {
     hemisphere_case(
@@ -275,7 +280,7 @@ fn hemisphere_rect_pins_the_committed_table() {
 
 /// Full hemisphere on the triangle (octant) map (Table 6), 8 × 8 × 6
 /// (`hemisphere-tri-deg1/hemisphere-tri.json`: radial 3.6979 / 6.9731; totals 5.2890 / 6.9731
-/// against S4R 5.5850 / 8.1278).
+/// against S4R 5.5850 / 8.1278). 5.9 s.
 #[test]
 fn hemisphere_tri_pins_the_committed_table() {
     hemisphere_case(
