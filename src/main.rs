@@ -76,6 +76,9 @@ enum Command {
         /// Clamped plate: membrane law, svk (the paper's), hencky (logarithmic strain) or biot.
         #[arg(long, default_value = "svk")]
         membrane_law: String,
+        /// Membrane strain: exact, regge1, l2-p1 or l2-p0 (assumed strains against locking).
+        #[arg(long, default_value = "exact")]
+        membrane_strain: String,
     },
     /// Write the FMI 2.0 co-simulation FMU (.fmu) from the release cdylib.
     Fmu {
@@ -294,12 +297,20 @@ fn main() -> ExitCode {
             out,
             arc,
             membrane_law,
+            membrane_strain,
         } => {
+            let membrane: rkdms::shell::assumed::MembraneStrain = match membrane_strain.parse() {
+                Ok(m) => m,
+                Err(e) => {
+                    eprintln!("error: --membrane-strain: {e}");
+                    return ExitCode::FAILURE;
+                }
+            };
             if case == "clamped-plate" {
                 membrane_law.parse().and_then(|law| {
                     paper(
                         &case, json, step, quadrature, offset, meshes, follower, final_load, out,
-                        law,
+                        law, membrane,
                     )
                 })
             } else if membrane_law != "svk" {
@@ -308,7 +319,7 @@ fn main() -> ExitCode {
                 )))
             } else {
                 paper_shell_case(
-                    &case, json, step, quadrature, offset, meshes, bases, out, arc,
+                    &case, json, step, quadrature, offset, meshes, bases, out, arc, membrane,
                 )
             }
         }
@@ -434,6 +445,7 @@ fn paper(
     final_load: Option<f64>,
     out: Option<PathBuf>,
     law: rkdms::shell::MembraneLaw,
+    membrane: rkdms::shell::assumed::MembraneStrain,
 ) -> rkdms::Result<()> {
     let rule: rkdms::quadrature::Rule = match quadrature {
         Some(q) => q.parse()?,
@@ -461,6 +473,7 @@ fn paper(
                 meshes.as_deref(),
                 follower,
                 law,
+                membrane,
                 &mut |l| eprintln!("{l}"),
             )?;
             let command = command_line();
@@ -720,6 +733,7 @@ fn paper_shell_case(
     bases: Option<String>,
     out: Option<PathBuf>,
     arc: f64,
+    membrane: rkdms::shell::assumed::MembraneStrain,
 ) -> rkdms::Result<()> {
     let split = |s: String| -> Vec<String> { s.split(',').map(|x| x.trim().to_string()).collect() };
     let positive = |x: f64| x.is_finite() && x > 0.0;
@@ -738,6 +752,7 @@ fn paper_shell_case(
         out,
         arc,
         command: command_line(),
+        membrane,
     };
     rkdms::cases::table::paper(case, &opts)
 }

@@ -13,7 +13,9 @@ use rkdms::study::basis::{
 };
 
 fn cfg(basis: BasisKind, offset: f64, rule: &str) -> Config {
+    membrane: rkdms::shell::assumed::MembraneStrain::Exact,
     Config {
+        membrane: rkdms::shell::assumed::MembraneStrain::Exact,
         basis,
         offset,
         quadrature: rule.parse().unwrap(),

@@ -9,6 +9,7 @@ fn rkdms_is_p2_lagrange_in_most_of_each_triangle() {
     let mut fractions = Vec::new();
     for offset in [0.02, 0.08, 0.25] {
         let cfg = Config {
+            membrane: rkdms::shell::assumed::MembraneStrain::Exact,
             basis: BasisKind::Rkdms,
             offset,
             quadrature: "sub8-deg5".parse().unwrap(),

@@ -15,6 +15,7 @@ use crate::geom::Vec2;
 use crate::linalg::ConstraintRow;
 use crate::mesh::generate::{Diagonal, rectangle};
 use crate::quadrature::Rule;
+use crate::shell::assumed::MembraneStrain;
 use crate::shell::model::ShellModel;
 use crate::shell::statics::ShellStatic;
 use crate::shell::{MembraneLaw, ShellMaterial};
@@ -62,6 +63,17 @@ impl ClampedPlate {
         rule: &Rule,
         law: MembraneLaw,
     ) -> Result<ClampedPlate> {
+        Self::with_membrane_strain(n, knots, rule, law, MembraneStrain::Exact)
+    }
+
+    /// As [`Self::new`] with an assumed membrane strain ([`crate::shell::assumed`]).
+    pub fn with_membrane_strain(
+        n: usize,
+        knots: &KnotParams,
+        rule: &Rule,
+        law: MembraneLaw,
+        membrane: MembraneStrain,
+    ) -> Result<ClampedPlate> {
         let mesh = rectangle(n, n, 0.0, 0.0, A, A, Diagonal::Slash)?;
         let basis = Dms::new(mesh, knots)?;
         let table = BasisTable::build(&basis, None, rule)?;
@@ -72,7 +84,8 @@ impl ClampedPlate {
             table,
             x0,
             ShellMaterial::new(12.0, 0.0, 1.0)?.with_membrane_law(law),
-        )?;
+        )?
+        .with_membrane_strain(membrane, &basis)?;
         let m = basis.mesh();
         let tag = |s: &str| {
             m.tag_id(s)
@@ -188,6 +201,7 @@ pub fn run_paper(
     only: Option<&[String]>,
     follower: bool,
     law: MembraneLaw,
+    membrane: MembraneStrain,
     progress: &mut dyn FnMut(&str),
 ) -> Result<Vec<Row>> {
     let mut rows = Vec::new();
@@ -218,7 +232,7 @@ pub fn run_paper(
         }
         let name = name.as_str();
         let t0 = Instant::now();
-        let plate = ClampedPlate::new(n, knots, rule, law)?;
+        let plate = ClampedPlate::with_membrane_strain(n, knots, rule, law, membrane)?;
         let (path, times) = plate.run(qbar_end, step.min(qbar_end), follower)?;
         let secs = t0.elapsed().as_secs_f64();
         for (qbar, w, it) in path {

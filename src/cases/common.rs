@@ -47,7 +47,8 @@ impl Body {
                 control_points_l2(built.basis(), &fine, map)?
             }
         };
-        let model = ShellModel::new(table, x0, material)?;
+        let model = ShellModel::new(table, x0, material)?
+            .with_membrane_strain(cfg.membrane, built.basis())?;
         Ok(Body { built, model })
     }
     pub fn basis(&self) -> &dyn Basis {
@@ -92,16 +93,19 @@ pub fn case_configs(quadrature: Option<Rule>) -> Vec<Config> {
     let default_rule = quadrature.unwrap_or_default();
     vec![
         Config {
+            membrane: crate::shell::assumed::MembraneStrain::Exact,
             basis: BasisKind::Rkdms,
             offset: 0.08,
             quadrature: Rule::Paper,
         },
         Config {
+            membrane: crate::shell::assumed::MembraneStrain::Exact,
             basis: BasisKind::Bezier,
             offset: 0.0,
             quadrature: default_rule,
         },
         Config {
+            membrane: crate::shell::assumed::MembraneStrain::Exact,
             basis: BasisKind::Dms,
             offset: crate::basis::knots::KnotParams::default().offset,
             quadrature: default_rule,

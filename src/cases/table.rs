@@ -29,6 +29,8 @@ pub struct PaperOptions {
     pub arc: f64,
     /// The command line, recorded in the outputs.
     pub command: String,
+    /// Membrane strain of every basis ([`crate::shell::assumed`]).
+    pub membrane: crate::shell::assumed::MembraneStrain,
 }
 
 fn configs(opts: &PaperOptions, default: &[&str]) -> Result<Vec<Config>> {
@@ -48,6 +50,7 @@ fn configs(opts: &PaperOptions, default: &[&str]) -> Result<Vec<Config>> {
         .into_iter()
         .filter(|c| wanted.iter().any(|w| w == c.basis.name()))
         .map(|mut c| {
+            c.membrane = opts.membrane;
             if c.basis == BasisKind::Dms
                 && let Some(o) = opts.offset
             {

@@ -9,6 +9,7 @@ use crate::error::{Error, Result};
 use crate::mesh::Mesh;
 use crate::mesh::generate::{self, Diagonal, TriangleSplit};
 use crate::quadrature::Rule;
+use crate::shell::assumed::MembraneStrain;
 use crate::shell::geometry::{self, SurfaceMap};
 use crate::shell::model::ShellModel;
 use crate::shell::{MembraneLaw, ShellMaterial};
@@ -228,6 +229,10 @@ pub struct BasisSpec {
     /// Quadrature rule name (`cells-deg2`, `paper`, `gauss-deg4`, `sub3-deg2`, …).
     #[serde(default)]
     pub quadrature: Option<String>,
+    /// Membrane strain: `exact` (default), `regge1`, `l2-p1` or `l2-p0`
+    /// ([`crate::shell::assumed`]).
+    #[serde(default)]
+    pub membrane_strain: MembraneStrain,
 }
 
 fn default_kind() -> BasisKind {
@@ -240,6 +245,7 @@ impl Default for BasisSpec {
             kind: default_kind(),
             knot_offset: None,
             quadrature: None,
+            membrane_strain: MembraneStrain::Exact,
         }
     }
 }
@@ -259,6 +265,7 @@ impl BasisSpec {
             )));
         }
         let cfg = Config {
+            membrane: self.membrane_strain,
             basis: self.kind,
             offset,
             quadrature: self.rule()?,
@@ -336,7 +343,8 @@ pub fn build_body(
     let table = built.table(&rule)?;
     if let MapSpec::ControlPointsFile { path } = map {
         let x0 = read_control_points(&base.join(path), built.basis().num_functions())?;
-        let model = ShellModel::new(table, x0, material)?;
+        let model = ShellModel::new(table, x0, material)?
+            .with_membrane_strain(basis.membrane_strain, built.basis())?;
         return Ok(Body {
             basis: built,
             model,
@@ -358,7 +366,8 @@ pub fn build_body(
             }
         }
     };
-    let model = ShellModel::new(table, x0, material)?;
+    let model = ShellModel::new(table, x0, material)?
+        .with_membrane_strain(basis.membrane_strain, built.basis())?;
     Ok(Body {
         basis: built,
         model,

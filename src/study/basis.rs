@@ -51,12 +51,20 @@ pub struct Config {
     /// Knot offset ρ (ignored by Bézier, reported as 0).
     pub offset: f64,
     pub quadrature: Rule,
+    /// Membrane strain of the shell cases (the plate problems of the study ignore it).
+    #[serde(skip_serializing_if = "is_exact")]
+    pub membrane: crate::shell::assumed::MembraneStrain,
+}
+
+fn is_exact(m: &crate::shell::assumed::MembraneStrain) -> bool {
+    *m == crate::shell::assumed::MembraneStrain::Exact
 }
 
 impl Config {
     /// `quadrature` by name (`paper`, `cells-deg2`, …); panics on a bad name (for literals).
     pub fn new(basis: BasisKind, offset: f64, quadrature: &str) -> Config {
         Config {
+            membrane: crate::shell::assumed::MembraneStrain::Exact,
             basis,
             offset,
             quadrature: quadrature.parse().expect("valid quadrature name"),
@@ -720,6 +728,7 @@ pub fn sweep_configs(opts: &StudyOptions) -> Vec<Config> {
         for &offset in &opts.offsets {
             for rule in &opts.rules {
                 v.push(Config {
+                    membrane: crate::shell::assumed::MembraneStrain::Exact,
                     basis,
                     offset,
                     quadrature: *rule,
@@ -729,6 +738,7 @@ pub fn sweep_configs(opts: &StudyOptions) -> Vec<Config> {
     }
     for rule in &opts.rules {
         v.push(Config {
+            membrane: crate::shell::assumed::MembraneStrain::Exact,
             basis: BasisKind::Bezier,
             offset: 0.0,
             quadrature: *rule,

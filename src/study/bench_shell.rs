@@ -78,6 +78,7 @@ fn measure(
 /// Runs the benchmark; `large` adds one finer mesh per case.
 pub fn run(large: bool, quadrature: &str, progress: &mut dyn FnMut(&str)) -> Result<Vec<BenchRow>> {
     let cfg = Config {
+        membrane: crate::shell::assumed::MembraneStrain::Exact,
         basis: BasisKind::Dms,
         offset: 0.4,
         quadrature: quadrature.parse()?,

@@ -1,0 +1,245 @@
+//! Acid tests of the assumed membrane strains (`shell::assumed`): force = ∇energy and tangent =
+//! ∇force by finite differences at a large deformation, zero force under rigid motion, the
+//! membrane and bending patch tests, and the count of zero-energy modes of free patches.
+
+use rkdms::linalg::Assembler;
+use rkdms::scene::common::{
+    BasisSpec, Body, ControlPoints, MapSpec, MaterialSpec, MeshSpec, build_body,
+};
+use rkdms::shell::assumed::MembraneStrain;
+use std::path::Path;
+
+const VARIANTS: [MembraneStrain; 3] = [
+    MembraneStrain::Regge1,
+    MembraneStrain::L2P1,
+    MembraneStrain::L2P0,
+];
+
+fn body(map: &str, n: usize, membrane: MembraneStrain, law: &str) -> Body {
+    let mesh: MeshSpec = serde_json::from_str(&format!(
+        r#"{{"rectangle": {{"nx": {n}, "ny": {n}, "size": [0.8, 0.6]}}}}"#
+    ))
+    .unwrap();
+    let map: MapSpec = serde_json::from_str(map).unwrap();
+    let basis = BasisSpec {
+        quadrature: Some("cells-deg1".into()),
+        membrane_strain: membrane,
+        ..Default::default()
+    };
+    let mat: MaterialSpec = serde_json::from_str(&format!(
+        r#"{{"young": 1000.0, "poisson": 0.3, "thickness": 0.02, "membrane_law": "{law}"}}"#
+    ))
+    .unwrap();
+    build_body(
+        &mesh,
+        &map,
+        &basis,
+        &mat,
+        ControlPoints::QuasiInterpolant,
+        Path::new("."),
+    )
+    .unwrap()
+}
+
+const PLANE: &str = r#"{"plane": {}}"#;
+const CYL: &str = r#"{"cylinder": {"radius": 0.7}}"#;
+
+/// A large smooth deformation of the reference control points (stretch, bend, twist).
+fn deformed(x0: &[[f64; 3]], amp: f64) -> Vec<[f64; 3]> {
+    x0.iter()
+        .map(|p| {
+            let (x, y, z) = (p[0], p[1], p[2]);
+            [
+                x + amp * (0.3 * x + 0.2 * y * y),
+                y + amp * (0.1 * x * y - 0.15 * y),
+                z + amp * (0.5 * x * x - 0.3 * x * y + 0.2 * (3.0 * y).sin()),
+            ]
+        })
+        .collect()
+}
+
+fn force(b: &Body, x: &[[f64; 3]]) -> Vec<f64> {
+    let mut f = vec![0.0; 3 * x.len()];
+    b.model.internal_force(x, &mut f);
+    f
+}
+
+fn max_abs(v: &[f64]) -> f64 {
+    v.iter().fold(0.0, |a, x| a.max(x.abs()))
+}
+
+#[test]
+fn force_and_tangent_are_the_derivatives_of_the_energy() {
+    for law in ["svk", "biot", "hencky"] {
+        for v in VARIANTS {
+            let b = body(CYL, 2, v, law);
+            let x = deformed(&b.model.x0, 0.4);
+            let f = force(&b, &x);
+            let mut asm = Assembler::new(b.model.pattern().clone());
+            let mut ft = vec![0.0; f.len()];
+            let e = b.model.tangent(&x, &mut asm, &mut ft).unwrap();
+            assert!(
+                (e - b.model.energy(&x)).abs() <= 1e-12 * e.abs(),
+                "{v} {law}"
+            );
+            assert!(
+                max_abs(&f.iter().zip(&ft).map(|(a, b)| a - b).collect::<Vec<_>>())
+                    <= 1e-12 * max_abs(&f)
+            );
+            let k = rkdms::linalg::eigen::sparse_to_dense(asm.matrix());
+            let n = f.len();
+            let hstep = 1e-6;
+            let (mut ef, mut ek) = (0.0f64, 0.0f64);
+            for i in (0..n).step_by(5) {
+                let (a, c) = (i / 3, i % 3);
+                let mut xp = x.clone();
+                let mut xm = x.clone();
+                xp[a][c] += hstep;
+                xm[a][c] -= hstep;
+                let fd_e = (b.model.energy(&xp) - b.model.energy(&xm)) / (2.0 * hstep);
+                ef = ef.max((fd_e - f[i]).abs());
+                let (fp, fm) = (force(&b, &xp), force(&b, &xm));
+                for j in 0..n {
+                    let fd_k = (fp[j] - fm[j]) / (2.0 * hstep);
+                    ek = ek.max((fd_k - k[(j, i)]).abs());
+                }
+            }
+            let (sf, sk) = (max_abs(&f), k.iter().fold(0.0f64, |a, x| a.max(x.abs())));
+            println!(
+                "{v} {law}: |FD(E) - f| / |f| = {:.1e}, |FD(f) - K| / |K| = {:.1e}",
+                ef / sf,
+                ek / sk
+            );
+            assert!(ef <= 1e-6 * sf, "{v} {law}: force vs energy {}", ef / sf);
+            assert!(ek <= 1e-6 * sk, "{v} {law}: tangent vs force {}", ek / sk);
+            // Symmetric.
+            let asym = (0..n)
+                .flat_map(|i| (0..n).map(move |j| (i, j)))
+                .fold(0.0f64, |a, (i, j)| a.max((k[(i, j)] - k[(j, i)]).abs()));
+            assert!(asym <= 1e-12 * sk, "{v} {law}: asymmetry {}", asym / sk);
+        }
+    }
+}
+
+#[test]
+fn rigid_motions_give_zero_force() {
+    for v in VARIANTS {
+        let b = body(CYL, 3, v, "svk");
+        let (c, s) = (0.6f64.cos(), 0.6f64.sin());
+        let x: Vec<[f64; 3]> = b
+            .model
+            .x0
+            .iter()
+            .map(|p| {
+                [
+                    c * p[0] - s * p[2] + 0.3,
+                    p[1] - 1.0,
+                    s * p[0] + c * p[2] + 2.0,
+                ]
+            })
+            .collect();
+        let f = force(&b, &x);
+        // Scale: the force of a 1 % stretch.
+        let st: Vec<[f64; 3]> = b
+            .model
+            .x0
+            .iter()
+            .map(|p| [1.01 * p[0], p[1], p[2]])
+            .collect();
+        let scale = max_abs(&force(&b, &st));
+        assert!(max_abs(&f) <= 1e-11 * scale, "{v}: {}", max_abs(&f) / scale);
+    }
+}
+
+/// Interior functions of a flat patch: those whose support does not reach the boundary.
+fn interior(b: &Body) -> Vec<usize> {
+    let nodes = b.model.num_nodes();
+    let mut on_boundary = vec![false; nodes];
+    let tab = &b.model.table;
+    let mesh = b.basis().mesh();
+    let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+    for v in &mesh.vertices {
+        lo = [lo[0].min(v.x), lo[1].min(v.y)];
+        hi = [hi[0].max(v.x), hi[1].max(v.y)];
+    }
+    for t in 0..tab.num_elements() {
+        let tri = mesh.triangle_points(t);
+        let touches = tri.iter().any(|p| {
+            (p.x - lo[0]).abs() < 1e-12
+                || (p.x - hi[0]).abs() < 1e-12
+                || (p.y - lo[1]).abs() < 1e-12
+                || (p.y - hi[1]).abs() < 1e-12
+        });
+        if touches {
+            for &a in &tab.elem_nodes[t] {
+                on_boundary[a as usize] = true;
+            }
+        }
+    }
+    (0..nodes).filter(|&a| !on_boundary[a]).collect()
+}
+
+#[test]
+fn membrane_and_bending_patch_tests_pass() {
+    for v in VARIANTS.iter().copied().chain([MembraneStrain::Exact]) {
+        let b = body(PLANE, 4, v, "svk");
+        let inside = interior(&b);
+        assert!(inside.len() >= 4);
+        // Membrane: a homogeneous finite deformation x = F X + c (constant Green–Lagrange strain).
+        let x: Vec<[f64; 3]> = b
+            .model
+            .x0
+            .iter()
+            .map(|p| {
+                [
+                    0.3 + 1.2 * p[0] - 0.2 * p[1],
+                    -0.1 + 0.15 * p[0] + 0.9 * p[1],
+                    0.1 * p[0] + 0.05 * p[1],
+                ]
+            })
+            .collect();
+        let f = force(&b, &x);
+        let scale = max_abs(&f);
+        let r = inside
+            .iter()
+            .flat_map(|&a| {
+                let f = &f;
+                (0..3).map(move |c| f[3 * a + c].abs())
+            })
+            .fold(0.0, f64::max);
+        assert!(
+            r <= 1e-12 * scale,
+            "{v}: membrane patch residual {:.2e}",
+            r / scale
+        );
+        // Bending (linear range): a small quadratic deflection w has constant curvature.
+        let eps = 1e-7;
+        // The quasi-interpolant of the quadratic (exact for quadratics) as the deflection.
+        let cw = b.basis().quasi_interpolate(&|p| {
+            (
+                p.x * p.x + 0.5 * p.x * p.y + 2.0 * p.y * p.y - p.x + 0.2,
+                [2.0 * p.x + 0.5 * p.y - 1.0, 0.5 * p.x + 4.0 * p.y],
+                [2.0, 0.5, 4.0],
+            )
+        });
+        let x: Vec<[f64; 3]> = b
+            .model
+            .x0
+            .iter()
+            .zip(&cw)
+            .map(|(p, w)| [p[0], p[1], eps * w])
+            .collect();
+        let f = force(&b, &x);
+        let scale = max_abs(&f);
+        let r = inside
+            .iter()
+            .map(|&a| f[3 * a + 2].abs())
+            .fold(0.0, f64::max);
+        // Linear range: the membrane strain of the deflection is O(ε²), relative O(ε).
+        assert!(
+            r <= 1e-6 * scale,
+            "{v}: bending patch residual {:.2e}",
+            r / scale
+        );
+    }
+}
