@@ -73,7 +73,6 @@ fn pin(what: &str, ours: f64, tab: f64, reference: Option<f64>) {
 }
 
 fn dms(rule: &str) -> Config {
-    membrane: rkdms::shell::assumed::MembraneStrain::Exact,
     Config::new(BasisKind::Dms, 0.4, rule)
 }
 

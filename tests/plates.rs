@@ -13,7 +13,6 @@ use rkdms::study::basis::{
 };
 
 fn cfg(basis: BasisKind, offset: f64, rule: &str) -> Config {
-    membrane: rkdms::shell::assumed::MembraneStrain::Exact,
     Config {
         membrane: rkdms::shell::assumed::MembraneStrain::Exact,
         basis,

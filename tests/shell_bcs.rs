@@ -15,7 +15,6 @@ use rkdms::solver::{LoadStepping, NewtonParams};
 use rkdms::study::basis::{BasisKind, Config};
 
 fn dms() -> Config {
-    membrane: rkdms::shell::assumed::MembraneStrain::Exact,
     Config::new(BasisKind::Dms, 0.4, "cells-deg2")
 }
 

@@ -6,7 +6,6 @@ use rkdms::cases::{hemisphere, pullout_cylinder};
 use rkdms::study::basis::{BasisKind, Config};
 
 fn dms() -> Config {
-    membrane: rkdms::shell::assumed::MembraneStrain::Exact,
     Config::new(BasisKind::Dms, 0.4, "cells-deg2")
 }
 
