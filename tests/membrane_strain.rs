@@ -243,3 +243,54 @@ fn membrane_and_bending_patch_tests_pass() {
         );
     }
 }
+
+/// Eigenvalues of K v = λ M v at the reference of a free patch (K the shell tangent at x0, M the
+/// consistent mass), ascending.
+fn free_spectrum(b: &Body) -> Vec<f64> {
+    let n = b.model.num_dofs();
+    let mut asm = Assembler::new(b.model.pattern().clone());
+    let mut f = vec![0.0; n];
+    b.model.tangent(&b.model.x0, &mut asm, &mut f).unwrap();
+    let k = rkdms::linalg::eigen::sparse_to_dense(asm.matrix());
+    let mass = rkdms::dynamics::mass::MassMatrix::new(&b.model, &b.model.table, 1.0).unwrap();
+    let mut m = nalgebra::DMatrix::zeros(n, n);
+    let mut e = vec![0.0; n];
+    let mut y = vec![0.0; n];
+    for j in 0..n {
+        e.iter_mut().for_each(|v| *v = 0.0);
+        e[j] = 1.0;
+        mass.apply(&e, &mut y);
+        for i in 0..n {
+            m[(i, j)] = y[i];
+        }
+    }
+    let mut ev = rkdms::linalg::generalized_eigenvalues_dense(&k, &m).unwrap();
+    ev.sort_by(f64::total_cmp);
+    ev
+}
+
+#[test]
+fn free_patches_have_exactly_the_six_rigid_zero_energy_modes() {
+    for (name, map) in [("flat plate", PLANE), ("curved patch", CYL)] {
+        for v in MembraneStrain::ALL {
+            let b = body(map, 3, v, "svk");
+            let ev = free_spectrum(&b);
+            let top = ev.last().copied().unwrap();
+            // Rigid modes sit at round-off (|λ| ~ 1e-12 λ_max); the softest elastic bending
+            // mode of these patches at ~1e-6 λ_max. Threshold between them: 1e-9 λ_max.
+            let zero = ev.iter().filter(|l| l.abs() < 1e-9 * top).count();
+            println!(
+                "{name}, {v}: {zero} modes below 1e-9 λ_max; λ_6 = {:.2e}, λ_7 = {:.2e} (λ_max = {top:.2e})",
+                ev[5] / top,
+                ev[6] / top
+            );
+            if v == MembraneStrain::L2P0 {
+                // The failure of the constant projection (6 V constraints): spurious modes,
+                // measured 47 on the flat and 22 on the curved patch.
+                assert!(zero > 12, "{name}, {v}: {zero}");
+            } else {
+                assert_eq!(zero, 6, "{name}, {v}");
+            }
+        }
+    }
+}
