@@ -480,11 +480,11 @@ fn paper(
             let load = if follower { "follower" } else { "dead" };
             let data = serde_json::json!({
                 "case": case, "command": command, "pressure": load, "quadrature": rule.to_string(),
-                "membrane_law": law.to_string(),
+                "membrane_law": law.to_string(), "membrane_strain": membrane.to_string(),
                 "reference_final_w_over_h": W_FINAL_REF, "rows": rows,
             });
             let mut md = format!(
-                "clamped-plate: quarter plate, {load} pressure, quadrature {rule}, membrane law {law}; w/h at the centre against q̄.\n\n| mesh | DOFs | q̄ | w/h (ours) | linear w/h | Newton its |\n|---|---|---|---|---|---|\n"
+                "clamped-plate: quarter plate, {load} pressure, quadrature {rule}, membrane law {law}, membrane strain {membrane}; w/h at the centre against q̄.\n\n| mesh | DOFs | q̄ | w/h (ours) | linear w/h | Newton its |\n|---|---|---|---|---|---|\n"
             );
             for r in &rows {
                 md.push_str(&format!(

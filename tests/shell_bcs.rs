@@ -8,6 +8,7 @@ use rkdms::mesh::Mesh;
 use rkdms::mesh::generate::{Diagonal, rectangle};
 use rkdms::plate::exact::navier_uniform;
 use rkdms::shell::ShellMaterial;
+use rkdms::shell::assumed::MembraneStrain;
 use rkdms::shell::geometry::{Cylinder, Plane, SurfaceMap};
 use rkdms::shell::loads::*;
 use rkdms::shell::statics::ShellStatic;
@@ -304,10 +305,26 @@ fn rollup_strip(
     b: f64,
     h: f64,
 ) -> (Body, Vec<ConstraintRow>, LargeRotationEdgeMoment, f64, f64) {
+    rollup_strip_with(nx, b, h, MembraneStrain::Exact)
+}
+
+fn rollup_strip_with(
+    nx: usize,
+    b: f64,
+    h: f64,
+    membrane: MembraneStrain,
+) -> (Body, Vec<ConstraintRow>, LargeRotationEdgeMoment, f64, f64) {
     let l = 4.0;
     let mesh = rectangle(nx, 1, 0.0, 0.0, l, b, Diagonal::Slash).unwrap();
     let e = 1.2e4;
-    let body = body(mesh, &plane(), e, 0.0, h);
+    let body = Body::new(
+        &Config { membrane, ..dms() },
+        mesh,
+        &plane(),
+        Geometry::Qi,
+        ShellMaterial::new(e, 0.0, h).unwrap(),
+    )
+    .unwrap();
     let d = e * h * h * h / 12.0;
     let basis = body.basis();
     let m = basis.mesh();
@@ -410,7 +427,20 @@ fn rollup_errors(nx: usize, targets: &[f64]) -> Vec<f64> {
 
 /// Max position error / L of the rolled strip at the load level `target` (path 0 → target).
 fn rollup_error(nx: usize, target: f64) -> f64 {
-    let (body, rows, em, l, _) = rollup_strip(nx, 2.0, 0.05);
+    rollup_error_with(nx, target, 0.05, MembraneStrain::Exact)
+}
+
+fn rollup_error_with(nx: usize, target: f64, h: f64, membrane: MembraneStrain) -> f64 {
+    try_rollup_error(nx, target, h, membrane).unwrap()
+}
+
+fn try_rollup_error(
+    nx: usize,
+    target: f64,
+    h: f64,
+    membrane: MembraneStrain,
+) -> Result<f64, String> {
+    let (body, rows, em, l, _) = rollup_strip_with(nx, 2.0, h, membrane);
     let mut sys = ShellStatic::new(&body.model, &rows, vec![0.0; body.model.num_dofs()]).unwrap();
     sys.edge_moment = Some(em);
     let stepping = LoadStepping {
@@ -423,8 +453,7 @@ fn rollup_error(nx: usize, target: f64) -> f64 {
         .run(&mut sys, &NewtonParams::default(), |_| {
             std::ops::ControlFlow::Continue(())
         })
-        .map_err(|e| format!("{} at λ = {}", e.reason, e.last_converged.lambda))
-        .unwrap();
+        .map_err(|e| format!("{} at λ = {}", e.reason, e.last_converged.lambda))?;
     let p = pts.last().unwrap();
     assert!((p.lambda - target).abs() < 1e-9, "λ = {}", p.lambda);
     let x = sys.positions(&p.u);
@@ -438,7 +467,7 @@ fn rollup_error(nx: usize, target: f64) -> f64 {
             worst = worst.max(err / l);
         }
     }
-    worst
+    Ok(worst)
 }
 
 /// The classic roll-up: the end moment μ = 2π D/L bends a clamped strip into a circle of radius
@@ -455,6 +484,39 @@ fn cantilever_rolls_up_into_a_circle_under_a_large_rotation_end_moment() {
     );
     assert!(e16[0] < e8[0] / 2.5, "no convergence: {e8:?} {e16:?}");
     assert!(e16[0] < 0.025 && e16[1] < 0.06, "{e16:?}");
+}
+
+/// Membrane locking in the roll-up: the half-circle error for h/L = 0.05 and 0.0125, exact
+/// strain against the Regge interpolant. Measured (16 elements): exact 4.7e-3 → 1.9e-2 (locks,
+/// 4x worse on the thinner strip), Regge 4.2e-3 → 3.1e-4; Regge converges from 9.3e-4 at 8
+/// elements on the thin strip (exact 1.1e-1). At h/L = 0.2 Regge stops with an indefinite
+/// tangent at λ ≈ 0.31–0.38 while the exact strain passes (README, membrane strain).
+#[test]
+fn rollup_error_against_thickness_exact_and_regge() {
+    let e = |n, h, m| {
+        let r = rollup_error_with(n, 0.5, h, m);
+        eprintln!(
+            "roll-up half circle, {m}, h/L = {}, {n} elements: error / L {r:.2e}",
+            h / 4.0
+        );
+        r
+    };
+    let (ex_thick, ex_thin) = (
+        e(16, 0.2, MembraneStrain::Exact),
+        e(16, 0.05, MembraneStrain::Exact),
+    );
+    let (rg_thick, rg_thin) = (
+        e(16, 0.2, MembraneStrain::Regge1),
+        e(16, 0.05, MembraneStrain::Regge1),
+    );
+    let rg_thin8 = e(8, 0.05, MembraneStrain::Regge1);
+    assert!(ex_thin > 3.0 * ex_thick, "exact: expected locking");
+    assert!(
+        rg_thin < 1.5 * rg_thick,
+        "regge1 locks: {rg_thick:e} -> {rg_thin:e}"
+    );
+    assert!(rg_thin < rg_thin8, "regge1: no convergence");
+    assert!(rg_thin < ex_thin / 10.0, "{rg_thin:e} against {ex_thin:e}");
 }
 
 /// Diagnostic (ignored: about 10 s): why a narrow strip (b = 0.5) stops short of the full circle.
