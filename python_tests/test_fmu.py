@@ -123,7 +123,8 @@ def test_energy_is_nearly_conserved(fmu_path, md):
     scale = m * 9.81 * 0.5 * math.sqrt(2)
     drift = np.max(np.abs(r["E_total"] - r["E_total"][0])) / scale
     print("max |E - E0| / (m g L) over 1 s:", drift)
-    assert drift < 1e-3
+    # Measured 9.3e-5: bound with a 3x margin.
+    assert drift < 3e-4
     assert np.all(r["U_strain"] == 0.0)
     assert np.allclose(r["E_total"], r["T_kinetic"] + r["V_gravity"] + r["U_strain"], rtol=0, atol=1e-9)
 
@@ -353,7 +354,8 @@ def test_shell_pendulum_energy_and_joints(shell_fmpy):
     drift = np.max(np.abs(r["E_total"] - r["E_total"][0])) / scale
     print(f"shell pendulum: max |E - E0| / (m g R) over {T_END} s = {drift:.3g}, "
           f"max violation {np.max(r['constraint_violation']):.3g} m")
-    assert drift < 1e-3
+    # Measured 2.2e-8 over 0.04 s (n = 4, 1 ms): bound with a 5x margin.
+    assert drift < 1e-7
     assert np.max(r["constraint_violation"]) < 1e-9
     assert np.allclose(r["E_total"], r["T_kinetic"] + r["V_gravity"] + r["U_strain"], rtol=1e-12, atol=1e-9)
     assert r["D.z"][-1] < r["D.z"][0], "D falls"
