@@ -64,6 +64,19 @@ pub struct StepInputs {
     pub force_d: Option<InputSignal>,
 }
 
+impl StepInputs {
+    /// Validates both inputs (finite values, supported derivative orders).
+    pub fn validate(&self) -> Result<()> {
+        if let Some(p) = &self.pivot {
+            p.validate("pivot input")?;
+        }
+        if let Some(f) = &self.force_d {
+            f.validate("force input at D")?;
+        }
+        Ok(())
+    }
+}
+
 /// An input's trajectory over [t₀, t₀ + h] (see the module documentation).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Trajectory {

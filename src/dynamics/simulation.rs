@@ -394,12 +394,7 @@ impl Simulation {
     /// extrapolated. After the step the pivot rests at the trajectory's end and the force at
     /// the value set. On Err the state (inputs included) is exactly as before the call.
     pub fn advance_with(&mut self, h: f64, inputs: &StepInputs) -> Result<AdvanceStats> {
-        if let Some(p) = &inputs.pivot {
-            p.validate("pivot input")?;
-        }
-        if let Some(f) = &inputs.force_d {
-            f.validate("force input at D")?;
-        }
+        inputs.validate()?;
         let t0 = self.st.t;
         let mut pivot_end = None;
         if let Some(p) = &inputs.pivot {

@@ -417,12 +417,7 @@ impl RigidDoublePendulum {
     /// One advance with the inputs of the step (see [`crate::dynamics::inputs`]); the state is
     /// unchanged on error.
     pub fn advance_with(&mut self, h: f64, inputs: &StepInputs) -> Result<AdvanceStats> {
-        if let Some(p) = &inputs.pivot {
-            p.validate("pivot input")?;
-        }
-        if let Some(f) = &inputs.force_d {
-            f.validate("force input at D")?;
-        }
+        inputs.validate()?;
         let t_start = self.s.t;
         let pivot = inputs
             .pivot

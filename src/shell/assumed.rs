@@ -429,7 +429,7 @@ impl AssumedMembrane {
         mat: &ShellMaterial,
         x: &[[f64; 3]],
         mut fe: Option<&mut [f64]>,
-        mut ke: Option<&mut [f64]>,
+        ke: Option<&mut [f64]>,
         scratch: &mut Vec<f64>,
     ) -> f64 {
         let nm = self.nm;
@@ -541,8 +541,7 @@ impl AssumedMembrane {
             None
         };
         let mut jac = jac;
-        let ke_ref = ke.as_deref_mut();
-        let mut ke_ref = ke_ref;
+        let mut ke_ref = ke;
         // Interior points.
         for (iq, q) in pts.clone().enumerate() {
             let (a1, a2) = cur[iq];

@@ -99,7 +99,7 @@ pub fn point_energy(
     hess: &[[f64; 3]],
     x: &[[f64; 3]],
 ) -> f64 {
-    kernel(rp, mat, grads, hess, x, None, None)
+    kernel(rp, mat, grads, hess, x, None, None, true)
 }
 
 /// Accumulates f_a = ∂(W dA)/∂x_a into `f` (length 3k).
@@ -111,7 +111,7 @@ pub fn point_force(
     x: &[[f64; 3]],
     f: &mut [f64],
 ) {
-    kernel(rp, mat, grads, hess, x, Some(f), None);
+    kernel(rp, mat, grads, hess, x, Some(f), None, true);
 }
 
 /// Accumulates the force into `f` and returns W · dA.
@@ -123,7 +123,7 @@ pub fn point_energy_force(
     x: &[[f64; 3]],
     f: &mut [f64],
 ) -> f64 {
-    kernel(rp, mat, grads, hess, x, Some(f), None)
+    kernel(rp, mat, grads, hess, x, Some(f), None, true)
 }
 
 /// Accumulates the force into `f` and the consistent tangent ∂f/∂x into `kmat`
@@ -137,7 +137,7 @@ pub fn point_force_tangent(
     f: &mut [f64],
     kmat: &mut [f64],
 ) {
-    kernel(rp, mat, grads, hess, x, Some(f), Some(kmat));
+    kernel(rp, mat, grads, hess, x, Some(f), Some(kmat), true);
 }
 
 /// Energy, force and tangent in one pass: accumulates into `f` and `kmat`, returns W · dA.
@@ -150,7 +150,7 @@ pub fn point_energy_force_tangent(
     f: &mut [f64],
     kmat: &mut [f64],
 ) -> f64 {
-    kernel(rp, mat, grads, hess, x, Some(f), Some(kmat))
+    kernel(rp, mat, grads, hess, x, Some(f), Some(kmat), true)
 }
 
 /// Point-level quantities shared by all functions.
@@ -313,23 +313,11 @@ pub fn point_kernel(
     kmat: Option<&mut [f64]>,
     membrane: bool,
 ) -> f64 {
-    kernel_parts(rp, mat, grads, hess, x, f, kmat, membrane)
-}
-
-fn kernel(
-    rp: &RefPoint,
-    mat: &ShellMaterial,
-    grads: &[[f64; 2]],
-    hess: &[[f64; 3]],
-    x: &[[f64; 3]],
-    f: Option<&mut [f64]>,
-    kmat: Option<&mut [f64]>,
-) -> f64 {
-    kernel_parts(rp, mat, grads, hess, x, f, kmat, true)
+    kernel(rp, mat, grads, hess, x, f, kmat, membrane)
 }
 
 #[allow(clippy::too_many_arguments)]
-fn kernel_parts(
+fn kernel(
     rp: &RefPoint,
     mat: &ShellMaterial,
     grads: &[[f64; 2]],
