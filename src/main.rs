@@ -196,6 +196,22 @@ enum Study {
         #[arg(long, value_delimiter = ',')]
         only: Vec<String>,
     },
+    /// Assumed membrane strains (exact, regge1, l2-p1, l2-p0) over the hemisphere with a hole, the
+    /// pull-out cylinder and the clamped plate: errors, DOFs, wall time, charts, the choice.
+    Membrane {
+        /// Output directory (membrane.json, membrane.md, charts).
+        #[arg(long, default_value = "docs/study/membrane")]
+        out: PathBuf,
+        /// The coarse grid (about 5 minutes) instead of the full one (about an hour).
+        #[arg(long)]
+        quick: bool,
+        /// Only these variants (comma-separated).
+        #[arg(long, value_delimiter = ',')]
+        variants: Vec<String>,
+        /// Print the rows as JSON on stdout.
+        #[arg(long)]
+        json: bool,
+    },
     /// Compare RKDMS, plain DMS and Bézier over knot offsets and quadrature rules.
     Basis {
         /// Print one JSON object on stdout (progress goes to stderr).
@@ -233,6 +249,15 @@ fn main() -> ExitCode {
                     only,
                 },
         } => study_dynamics(&scene, &out, quick, t_end, only),
+        Command::Study {
+            what:
+                Study::Membrane {
+                    out,
+                    quick,
+                    variants,
+                    json,
+                },
+        } => study_membrane(&out, quick, &variants, json),
         Command::Study {
             what:
                 Study::Basis {
@@ -755,6 +780,37 @@ fn paper_shell_case(
         membrane,
     };
     rkdms::cases::table::paper(case, &opts)
+}
+
+fn study_membrane(
+    out: &std::path::Path,
+    quick: bool,
+    variants: &[String],
+    json: bool,
+) -> rkdms::Result<()> {
+    use rkdms::study::membrane::{MembraneStudyOptions, run, write};
+    let mut o = if quick {
+        MembraneStudyOptions::quick()
+    } else {
+        MembraneStudyOptions::full()
+    };
+    if !variants.is_empty() {
+        o.variants = variants
+            .iter()
+            .map(|v| v.parse())
+            .collect::<rkdms::Result<_>>()?;
+    }
+    let rows = run(&o, &mut |l| eprintln!("{l}"))?;
+    write(&rows, &command_line(), out)?;
+    if json {
+        println!("{}", serde_json::to_string(&rows).expect("rows serialize"));
+    } else {
+        print!(
+            "{}",
+            std::fs::read_to_string(out.join("membrane.md")).unwrap_or_default()
+        );
+    }
+    Ok(())
 }
 
 fn study_dynamics(

@@ -4,3 +4,4 @@ pub mod bench;
 pub mod bench_dynamics;
 pub mod bench_shell;
 pub mod dynamics;
+pub mod membrane;
