@@ -102,15 +102,7 @@ pub fn run(o: &MembraneStudyOptions, log: &mut dyn FnMut(&str)) -> Result<Vec<St
                         Some(l) => (f64::NAN, l.failure.clone()),
                         None => (f64::NAN, Some("no converged level".into())),
                     };
-                    StudyRow {
-                        case: "hemisphere-hole".into(),
-                        variant: v.to_string(),
-                        mesh: run.mesh,
-                        dofs: run.dofs,
-                        error,
-                        seconds: run.seconds,
-                        failure,
-                    }
+                    done("hemisphere-hole", v, &run, error, failure)
                 }
                 Err(e) => failed("hemisphere-hole", v, format!("{n}x{n}x2"), e),
             });
@@ -140,15 +132,7 @@ pub fn run(o: &MembraneStudyOptions, log: &mut dyn FnMut(&str)) -> Result<Vec<St
                         ),
                         None => (f64::NAN, Some("no converged level".into())),
                     };
-                    StudyRow {
-                        case: "pull-out-cylinder".into(),
-                        variant: v.to_string(),
-                        mesh: run.mesh,
-                        dofs: run.dofs,
-                        error,
-                        seconds: run.seconds,
-                        failure,
-                    }
+                    done("pull-out-cylinder", v, &run, error, failure)
                 }
                 Err(e) => failed("pull-out-cylinder", v, format!("{ns}x{ny}x2"), e),
             });
@@ -190,6 +174,24 @@ pub fn run(o: &MembraneStudyOptions, log: &mut dyn FnMut(&str)) -> Result<Vec<St
         }
     }
     Ok(rows)
+}
+
+fn done(
+    case: &str,
+    v: MembraneStrain,
+    run: &crate::cases::common::MeshRun,
+    error: f64,
+    failure: Option<String>,
+) -> StudyRow {
+    StudyRow {
+        case: case.into(),
+        variant: v.to_string(),
+        mesh: run.mesh.clone(),
+        dofs: run.dofs,
+        error,
+        seconds: run.seconds,
+        failure,
+    }
 }
 
 fn failed(case: &str, v: MembraneStrain, mesh: String, e: Error) -> StudyRow {
