@@ -201,8 +201,8 @@ def load_path(shell, apply, levels):
 
 
 # ---------------------------------------------------------------- hemisphere with an 18° hole
-def hemisphere(element, n, steps):
-    r, h, e, nu, pmax = 10.0, 0.04, 6.825e7, 0.3, 400.0
+def hemisphere(element, n, steps, pmax=400.0):
+    r, h, e, nu = 10.0, 0.04, 6.825e7, 0.3
     th0, th1 = math.pi / 10, math.pi / 2
 
     def xyz(i, j):
@@ -413,6 +413,7 @@ def main():
     ap.add_argument("--steps", type=int, default=None, help="load steps (hemisphere 20, plate 15)")
     ap.add_argument("--dw", type=float, default=0.1, help="cylinder: w_A increment of the displacement control")
     ap.add_argument("--dead", action="store_true", help="clamped plate: dead instead of follower pressure")
+    ap.add_argument("--pmax", type=float, default=400.0, help="hemisphere: final load P (validation of the linear range)")
     args = ap.parse_args()
     KM.Logger.GetDefaultOutput().SetSeverity(KM.Logger.Severity.WARNING)
     t0 = time.perf_counter()
@@ -420,7 +421,7 @@ def main():
     extra = {}
     if args.case == "hemisphere-hole":
         steps = args.steps or 20
-        s, mesh, q, load, done, failure = hemisphere(args.element, args.n, steps)
+        s, mesh, q, load, done, failure = hemisphere(args.element, args.n, steps, args.pmax)
         extra = {"load_steps": steps, "control": "load"}
     elif args.case == "clamped-plate":
         steps = args.steps or 15
