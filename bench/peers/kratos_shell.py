@@ -187,7 +187,7 @@ class Shell:
         return list(node.GetSolutionStepValue(KM.DISPLACEMENT))
 
 
-def load_path(shell, apply, levels):
+def load_path(shell, apply, levels, on_level=None):
     """Load control through `levels` (increasing load factors), each level one step unless it
     fails (then halved, see load_path_from). Returns (list of (lambda, iterations), failure)."""
     done, lam = [], 0.0
@@ -197,6 +197,8 @@ def load_path(shell, apply, levels):
         if failure:
             return done, failure
         lam = lv
+        if on_level:
+            on_level(lv, sum(x[1] for x in d))
     return done, None
 
 
@@ -223,12 +225,16 @@ def hemisphere(element, n, steps, pmax=400.0):
         cb.SetValue(SMA.POINT_LOAD, [0.0, -0.5 * pmax * lam, 0.0])
 
     levels = [(k + 1) / steps for k in range(steps)]
-    done, failure = load_path(s, apply, levels)
+    path = []
+
+    def record(lam, it):
+        path.append({"load": lam * pmax, "uA": s.u(a)[0], "uB": -s.u(b)[1], "iterations": it})
+    done, failure = load_path(s, apply, levels, record)
     ua, ub = s.u(a), s.u(b)
     q = {"uA": ua[0], "uB": -ub[1], "uA_z": ua[2], "uB_z": ub[2],
          "uA_total": math.sqrt(sum(x * x for x in ua)), "uB_total": math.sqrt(sum(x * x for x in ub))}
     lam = done[-1][0] if done else 0.0
-    return s, f"{n}x{n}", q, lam * pmax, done, failure
+    return s, f"{n}x{n}", q, lam * pmax, done, failure, path
 
 
 # ---------------------------------------------------------------- clamped plate
@@ -421,7 +427,7 @@ def main():
     extra = {}
     if args.case == "hemisphere-hole":
         steps = args.steps or 20
-        s, mesh, q, load, done, failure = hemisphere(args.element, args.n, steps, args.pmax)
+        s, mesh, q, load, done, failure, path = hemisphere(args.element, args.n, steps, args.pmax)
         extra = {"load_steps": steps, "control": "load"}
     elif args.case == "clamped-plate":
         steps = args.steps or 15

@@ -189,15 +189,15 @@ def run_ours(case, label, args, meshes):
     return rows
 
 
-def time_to_band(rows):
+def time_to_band(rows, band=BAND):
     """Cheapest (least wall time) row whose quantities are all within the band."""
-    ok = [r for r in rows if r.get("max_error") is not None and r["max_error"] <= BAND]
+    ok = [r for r in rows if r.get("max_error") is not None and r["max_error"] <= band]
     if not ok:
         return None
     return min(ok, key=lambda r: r["seconds"])
 
 
-def summarize(case, rows):
+def summarize(case, rows, band=BAND):
     labels = []
     for r in rows:
         if r["label"] not in labels:
@@ -205,7 +205,7 @@ def summarize(case, rows):
     out = {}
     for lab in labels:
         rs = [r for r in rows if r["label"] == lab]
-        best = time_to_band(rs)
+        best = time_to_band(rs, band)
         finished = [r for r in rs if r.get("max_error") is not None]
         out[lab] = {
             "reached": best is not None,
@@ -223,12 +223,12 @@ def summarize(case, rows):
         if lab.startswith("Kratos"):
             continue
         if best_peer is None:
-            ratios[lab] = {"ratio": None, "note": "no peer reached the 1 % band"}
+            ratios[lab] = {"ratio": None, "note": f"no peer reached the {100 * band:g} % band"}
         elif v["reached"]:
             ratios[lab] = {"ratio": v["seconds"] / best_peer[1]["seconds"], "best_peer": best_peer[0], "bound": "="}
         else:
             ratios[lab] = {"ratio": v["most_expensive_run_seconds"] / best_peer[1]["seconds"], "best_peer": best_peer[0],
-                           "bound": ">", "note": "ours did not reach the 1 % band on the meshes run: lower bound from our most expensive mesh"}
+                           "bound": ">", "note": f"ours did not reach the {100 * band:g} % band on the meshes run: lower bound from our most expensive mesh"}
     return out, ratios
 
 
@@ -240,7 +240,7 @@ def fmt_m(x):
     return "–" if x is None else f"{100 * x:.2f} %"
 
 
-def write_md(case, rows, t1, ratios, path, mode, meta):
+def write_md(case, rows, t1, ratios, path, mode, meta, t2=None, ratios2=None):
     qs = list(REFERENCES[case])
     lines = [f"# {case}: peer race ({mode} mode)", "",
              f"Reference: {REF_SOURCE[case]}.", "",
@@ -273,6 +273,18 @@ def write_md(case, rows, t1, ratios, path, mode, meta):
         else:
             lines.append(f"* {lab} / best peer ({r['best_peer']}): ratio {r['bound']} {r['ratio']:.3g}"
                          + (f" ({r['note']})" if r.get("note") else "") + ".")
+    if t2 is not None:
+        lines += ["", "Time to 2 % (the same with a 2 % band, for cases where a code never enters 1 %):", "",
+                  "| code | time to 2 % | mesh |", "|---|---|---|"]
+        for lab, v in t2.items():
+            lines.append(f"| {lab} | {v['seconds']:.1f} s | {v['mesh']} |" if v["reached"] else f"| {lab} | not reached | – |")
+        lines.append("")
+        for lab, r in ratios2.items():
+            if r["ratio"] is None:
+                lines.append(f"* {lab}: {r['note']}.")
+            else:
+                lines.append(f"* {lab} / best peer ({r['best_peer']}), 2 % band: ratio {r['bound']} {r['ratio']:.3g}.")
+    lines += ["", "Ratio = our time to the band / the best peer's time to it (above 1: we are slower).", ""]
     lines += ["", f"Chart: `{case}-work-precision.svg` / `.png`. Every row with its command is in `{case}.json`.", ""]
     with open(path, "w") as f:
         f.write("\n".join(lines))
@@ -362,13 +374,15 @@ def main():
                     log(f"  ours ({lab}) {r['mesh']}: max error {fmt_m(r.get('max_error'))}, {r['seconds']:.1f} s"
                         + (f" FAILED: {r['failure']}" if r.get("failure") else ""))
         t1, ratios = summarize(case, rows)
+        t2, ratios2 = summarize(case, rows, 0.02)
         meta["finished"] = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
         meta["loadavg_end"] = os.getloadavg()[0]
         doc = {"case": case, "reference": REFERENCES[case], "reference_source": REF_SOURCE[case], "band": BAND,
-               "threads": 1, "run": meta, "rows": rows, "time_to_1pct": t1, "ratio_to_best_peer": ratios}
+               "threads": 1, "run": meta, "rows": rows, "time_to_1pct": t1, "ratio_to_best_peer": ratios,
+               "time_to_2pct": t2, "ratio_to_best_peer_2pct": ratios2}
         with open(os.path.join(out, f"{case}.json"), "w") as f:
             json.dump(doc, f, indent=1)
-        write_md(case, rows, t1, ratios, os.path.join(out, f"{case}.md"), mode, meta)
+        write_md(case, rows, t1, ratios, os.path.join(out, f"{case}.md"), mode, meta, t2, ratios2)
         try:
             chart(case, rows, os.path.join(out, f"{case}-work-precision"))
         except Exception as e:  # a chart must not lose the measurements
@@ -381,6 +395,8 @@ def main():
         for lab, r in ratios.items():
             log(f"   {lab} / best peer: " + ("n/a: " + r["note"] if r["ratio"] is None else
                                              f"{r['bound']} {r['ratio']:.3g} (best peer {r['best_peer']})"))
+        log(f"   (2 % band: " + "; ".join(f"{lab} " + (f"{v['seconds']:.1f} s" if v["reached"] else "not reached")
+                                          for lab, v in t2.items()) + ")")
     log(f"wrote {out}")
 
 
