@@ -7,7 +7,8 @@
 # LinearSolversApplication 10.4.4) and matplotlib from PyPI into target/peers-venv (reused while
 # bench/peers/requirements.txt is unchanged), builds target/release/rkdms if needed, then runs
 # Kratos' thin corotational quad and triangle and our `rkdms paper CASE --json` in the same run,
-# one thread each, and writes docs/peers/CASE.{json,md} and CASE-work-precision.{svg,png}.
+# one thread each, and writes docs/peers/CASE.{json,md} and CASE-work-precision.{svg,png}
+# (--quick: docs/peers/quick/).
 # Other options are passed to bench/peers/race.py (see `--help`: mesh overrides, --out, ...).
 set -euo pipefail
 cd "$(dirname "$0")/.."

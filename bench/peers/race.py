@@ -329,7 +329,7 @@ def main():
     g = ap.add_mutually_exclusive_group()
     g.add_argument("--quick", action="store_true", help="coarse meshes (minutes)")
     g.add_argument("--smoke", action="store_true", help="the coarsest mesh of one case (default hemisphere-hole)")
-    ap.add_argument("--out", default=None, help="output directory (default docs/peers; smoke: target/peers-smoke)")
+    ap.add_argument("--out", default=None, help="output directory (default docs/peers; quick: docs/peers/quick; smoke: target/peers-smoke)")
     ap.add_argument("--q4", default=None, help="override the Kratos quad meshes (comma-separated N)")
     ap.add_argument("--t3", default=None, help="override the Kratos triangle meshes (comma-separated N)")
     ap.add_argument("--ours", default=None, help="override our meshes (comma-separated, as rkdms paper --meshes)")
@@ -341,7 +341,8 @@ def main():
     for c in cases:
         if c not in PLANS:
             ap.error(f"unknown case {c!r}: {', '.join(PLANS)}")
-    out = a.out or (os.path.join(ROOT, "target", "peers-smoke") if a.smoke else os.path.join(ROOT, "docs", "peers"))
+    out = a.out or {"smoke": os.path.join(ROOT, "target", "peers-smoke"), "quick": os.path.join(ROOT, "docs", "peers", "quick"),
+                    "full": os.path.join(ROOT, "docs", "peers")}[mode]
     os.makedirs(out, exist_ok=True)
     summary = []
     for case in cases:
