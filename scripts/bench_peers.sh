@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The peer race of issue 12 (a benchmark, not part of scripts/test.sh):
 #   bash scripts/bench_peers.sh [--quick | --smoke] [CASE ...]
-# CASE: hemisphere-hole, clamped-plate, pull-out-cylinder (default: all three; --smoke: the
+# CASE: hemisphere-hole, clamped-plate (follower pressure), clamped-plate-dead, pull-out-cylinder
+# (default: all four; --smoke: the
 # coarsest mesh of hemisphere-hole, written to target/peers-smoke/).
 # Installs the pinned Kratos wheels (KratosMultiphysics, StructuralMechanicsApplication,
 # LinearSolversApplication 10.4.4) and matplotlib from PyPI into target/peers-venv (reused while

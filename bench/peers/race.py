@@ -3,7 +3,7 @@
 
     python bench/peers/race.py [--quick | --smoke] [--out DIR] [CASE ...]
 
-CASE: hemisphere-hole, clamped-plate, pull-out-cylinder (default: all three). Per case it runs
+CASE: hemisphere-hole, clamped-plate, clamped-plate-dead, pull-out-cylinder (default: all). Per case it runs
 every Kratos mesh (bench/peers/kratos_shell.py, one process per mesh, OMP_NUM_THREADS=1), then
 `target/release/rkdms paper CASE --json ...` (RAYON_NUM_THREADS=1), writes OUT/CASE.json,
 OUT/CASE.md and the work-precision chart OUT/CASE-work-precision.{svg,png}, and prints the
