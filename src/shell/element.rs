@@ -382,19 +382,29 @@ fn kernel(
             };
             for b in a.max(b0)..b1 {
                 let nb = &cache[b - b0];
-                let geo_m = sm0 * na.g1 * nb.g1
-                    + sm1 * na.g2 * nb.g2
-                    + 0.5 * sm2 * (na.g1 * nb.g2 + na.g2 * nb.g1);
                 let gam = na.g1 * nb.g2 - na.g2 * nb.g1;
-                let mut kab = na.bm.tr_mul(&nb.cbm)
-                    + na.bb.tr_mul(&nb.cbb)
-                    + na.s.tr_mul(&nb.hcs)
-                    + na.mu * nb.dn
-                    + nb.mu * na.dn.transpose()
-                    + gam * wxt;
-                for i in 0..3 {
-                    kab[(i, i)] += geo_m;
-                }
+                let mut kab = if membrane {
+                    let geo_m = sm0 * na.g1 * nb.g1
+                        + sm1 * na.g2 * nb.g2
+                        + 0.5 * sm2 * (na.g1 * nb.g2 + na.g2 * nb.g1);
+                    let mut k = na.bm.tr_mul(&nb.cbm)
+                        + na.bb.tr_mul(&nb.cbb)
+                        + na.s.tr_mul(&nb.hcs)
+                        + na.mu * nb.dn
+                        + nb.mu * na.dn.transpose()
+                        + gam * wxt;
+                    for i in 0..3 {
+                        k[(i, i)] += geo_m;
+                    }
+                    k
+                } else {
+                    // Bending only (the membrane comes from an assumed strain): skip its zeros.
+                    na.bb.tr_mul(&nb.cbb)
+                        + na.s.tr_mul(&nb.hcs)
+                        + na.mu * nb.dn
+                        + nb.mu * na.dn.transpose()
+                        + gam * wxt
+                };
                 kab *= da;
                 for i in 0..3 {
                     let row = (3 * a + i) * ndof + 3 * b;
