@@ -40,6 +40,16 @@ def bits(xs):
     return [float(x).hex() for x in xs]
 
 
+def run_out(s, vrs, steps=5, h=0.01):
+    """Steps from t = 0, returns every output as exact bits, frees the instance."""
+    for i in range(steps):
+        s.doStep(i * h, h)
+    out = bits(outputs(s, vrs))
+    s.terminate()
+    s.freeInstance()
+    return out
+
+
 # ------------------------------------------------------------------ 1. start values are the model
 
 def test_declared_start_values_are_the_packaged_scene(fmu_path, md):
@@ -92,11 +102,7 @@ def test_writing_every_start_value_runs_the_same_model_bitwise(md, unzipped, vrs
                 else:
                     s.setString([v.valueReference], [v.start])
         start(s)
-        for i in range(5):
-            s.doStep(i * 0.01, 0.01)
-        runs.append(bits(outputs(s, vrs)))
-        s.terminate()
-        s.freeInstance()
+        runs.append(run_out(s, vrs))
     assert runs[0] == runs[1]
 
 
@@ -195,11 +201,7 @@ def test_a_force_step_is_held_and_derivatives_last_one_step(md, unzipped, vrs):
         s.setReal([vrs["force_D.z"]], [-200.0])
         if mode == "derivative":
             s.setRealInputDerivatives([vrs["force_D.z"]], [1], [0.0])  # a zero derivative changes nothing
-        for k in range(5):
-            s.doStep(k * 0.01, 0.01)
-        base.append(bits(outputs(s, vrs)))
-        s.terminate()
-        s.freeInstance()
+        base.append(run_out(s, vrs))
     assert base[0] == base[1]
 
 
@@ -246,11 +248,7 @@ def test_outputs_are_bitwise_reproducible_across_instances(md, unzipped, vrs):
     for k in range(6):
         s = new(md, unzipped, f"rep{k}")
         start(s)
-        for i in range(5):
-            s.doStep(i * 0.01, 0.01)
-        runs.add(tuple(bits(outputs(s, vrs))))
-        s.terminate()
-        s.freeInstance()
+        runs.add(tuple(run_out(s, vrs)))
     assert len(runs) == 1, "U_strain was a parallel sum and varied in its last bit"
 
 

@@ -41,7 +41,8 @@ pub trait CoSimModel: Send {
 /// be set to be read.
 pub type SceneDefaults = Overrides;
 
-fn read_scene(scene: &Path) -> Result<(String, serde_json::Value)> {
+/// The scene's text and its JSON value; errors name the file (and line and column).
+pub(super) fn read_scene(scene: &Path) -> Result<(String, serde_json::Value)> {
     let text = std::fs::read_to_string(scene).map_err(|e| Error::Io {
         path: scene.display().to_string(),
         msg: e.to_string(),

@@ -236,12 +236,7 @@ impl RigidDoublePendulum {
     /// `"plumbing": "rigid-double-pendulum"` (nothing else is read); errors name the file,
     /// line and column.
     pub fn from_scene_file(path: &Path, o: &Overrides) -> Result<Self> {
-        let text = std::fs::read_to_string(path).map_err(|e| Error::Io {
-            path: path.display().to_string(),
-            msg: e.to_string(),
-        })?;
-        let v: serde_json::Value = serde_json::from_str(&text)
-            .map_err(|e| crate::scene::json_error(&path.display().to_string(), &e))?;
+        let (_, v) = super::model::read_scene(path)?;
         if v.get("analysis").and_then(|a| a.as_str()) != Some("dynamic") {
             return Err(Error::Input(format!(
                 "{}: key \"analysis\" must be \"dynamic\"",
@@ -427,24 +422,16 @@ impl RigidDoublePendulum {
             .force_d
             .as_ref()
             .map(|f| Trajectory::held(t_start, h, f));
-        let saved = self.s.clone();
-        let r = self.advance_along(h, pivot.as_ref(), force.as_ref());
-        match r {
-            Ok(st) => {
-                if let Some(p) = &pivot {
-                    self.s.pivot_input = p.end();
-                    self.s.pivot = p.end();
-                }
-                if let Some(f) = &inputs.force_d {
-                    self.s.force_d = f.value;
-                }
-                Ok(st)
-            }
-            Err(e) => {
-                self.s = saved;
-                Err(e)
-            }
+        // advance_along restores the state (inputs included) when a step fails.
+        let st = self.advance_along(h, pivot.as_ref(), force.as_ref())?;
+        if let Some(p) = &pivot {
+            self.s.pivot_input = p.end();
+            self.s.pivot = p.end();
         }
+        if let Some(f) = &inputs.force_d {
+            self.s.force_d = f.value;
+        }
+        Ok(st)
     }
 
     /// Internal steps from t to t + h; the inputs follow their trajectories (evaluated at the

@@ -533,14 +533,13 @@ impl AssumedMembrane {
             mu[r] = (0..nm).map(|j| gi[j * nm + r] * gc[j]).sum();
         }
         // J = ∂m/∂x (nm × ndof), only when the tangent is wanted.
-        let jac = if want_k {
+        let mut jac = if want_k {
             scratch.clear();
             scratch.resize(nm * ndof, 0.0);
             Some(&mut scratch[..])
         } else {
             None
         };
-        let mut jac = jac;
         let mut ke_ref = ke;
         // Interior points.
         for (iq, q) in pts.clone().enumerate() {
