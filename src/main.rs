@@ -165,6 +165,29 @@ enum Bench {
         #[arg(long)]
         json: bool,
     },
+    /// Shell residual and tangent assembly: nanoseconds per quadrature point, one thread and
+    /// all, on the pull-out cylinder 24×16×2 and the hemisphere 16×16×2.
+    Points {
+        /// Quadrature rules, comma separated.
+        #[arg(
+            long,
+            value_delimiter = ',',
+            default_value = "paper,cells-centroid,cells-deg1"
+        )]
+        quadrature: Vec<String>,
+        /// Membrane strains, comma separated (exact, regge1, l2-p1, l2-p0).
+        #[arg(long, value_delimiter = ',', default_value = "exact,regge1")]
+        membrane_strain: Vec<String>,
+        /// Threads of the second measurement (the first is one thread).
+        #[arg(long, default_value_t = 2)]
+        threads: usize,
+        /// Timed calls per figure (the best is reported).
+        #[arg(long, default_value_t = 3)]
+        reps: usize,
+        /// Print one JSON array on stdout.
+        #[arg(long)]
+        json: bool,
+    },
     /// Cost of basis evaluation per quadrature point and per element.
     Basis {
         /// Mesh size n of the n × n × 2 unit square.
@@ -278,6 +301,16 @@ fn main() -> ExitCode {
         Command::Bench {
             what: Bench::Basis { n, reps, json },
         } => bench_basis(n, reps, json),
+        Command::Bench {
+            what:
+                Bench::Points {
+                    quadrature,
+                    membrane_strain,
+                    threads,
+                    reps,
+                    json,
+                },
+        } => bench_points(&quadrature, &membrane_strain, threads, reps, json),
         Command::Bench {
             what:
                 Bench::Shell {
@@ -564,6 +597,33 @@ fn command_line() -> String {
         .chain(std::env::args().skip(1))
         .collect::<Vec<_>>()
         .join(" ")
+}
+
+fn bench_points(
+    quadratures: &[String],
+    membranes: &[String],
+    threads: usize,
+    reps: usize,
+    json: bool,
+) -> rkdms::Result<()> {
+    use rkdms::study::bench_points::{header, run};
+    let membranes = membranes
+        .iter()
+        .map(|m| m.parse())
+        .collect::<rkdms::Result<Vec<_>>>()?;
+    let mut say = |line: &str| {
+        if json {
+            eprintln!("{line}")
+        } else {
+            println!("{line}")
+        }
+    };
+    say(&header());
+    let rows = run(quadratures, &membranes, threads, reps, &mut say)?;
+    if json {
+        println!("{}", serde_json::to_string(&rows).expect("rows serialize"));
+    }
+    Ok(())
 }
 
 fn bench_shell(

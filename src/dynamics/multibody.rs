@@ -272,7 +272,7 @@ impl Multibody {
                 .collect();
             let old = &b.body.model;
             // The assumed membrane strain is part of the model: rebuild it on the new reference.
-            let model = ShellModel::new(old.table.clone(), x0, old.material)
+            let model = ShellModel::new(old.table.clone(), x0, *old.material())
                 .and_then(|m| m.with_membrane_strain(old.membrane_strain(), b.body.basis()))
                 .map_err(|e| Error::Input(format!("body {}: {e}", b.name)))?;
             let mass = MassMatrix::new(&model, &b.mass_table, b.mass.areal_density)?;

@@ -492,7 +492,7 @@ impl ProbeAt {
             Some(r) => {
                 let xs: Vec<[f64; 3]> = self.bp.nodes.iter().map(|&a| x[a as usize]).collect();
                 let cur = SurfacePoint::from_control_points(&self.bp.grad, &self.bp.hess, &xs);
-                let m = &body.model.material;
+                let m = body.model.material();
                 let n = m.membrane_resultants(&r.membrane_strain(&cur));
                 let k = m.bending_moments(&r.bending_strain(&cur));
                 (Some([n[0], n[1], n[2]]), Some([k[0], k[1], k[2]]))

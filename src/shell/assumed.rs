@@ -136,6 +136,16 @@ pub struct AssumedMembrane {
     /// Elements whose interior moments were integrated with the exact cell rule (the others
     /// use the table's points: RKDMS, or a rule that misses functions active on the triangle).
     exact_moments: usize,
+    /// For St. Venant-Kirchhoff the membrane energy is ½ mᵀ D m with a constant D per element
+    /// (nm × nm): precomputed by [`AssumedMembrane::precompute_linear`] for one material.
+    linear: Option<LinearMembrane>,
+}
+
+/// D = G⁻ᵀ (Σ_q w_q dA Lᵀ Qᵀ h C Q L) G⁻¹ per element, valid for `material` only.
+#[derive(Clone, Debug)]
+struct LinearMembrane {
+    material: ShellMaterial,
+    d: Vec<[f64; NM * NM]>,
 }
 
 /// The rule that integrates the moment matrices: exact for the piecewise-quadratic products
@@ -455,6 +465,7 @@ impl AssumedMembrane {
             m0: Vec::with_capacity(elems.len()),
             edge_points: 0,
             exact_moments: 0,
+            linear: None,
         };
         am.mom_off.push(0);
         for e in elems {
@@ -472,6 +483,39 @@ impl AssumedMembrane {
 
     fn lambda(&self, t: usize, p: Vec2) -> [f64; 3] {
         barycentric_eval(&self.bary[t], p)
+    }
+
+    /// Precomputes the constant membrane stiffness D of every element for a St. Venant-
+    /// Kirchhoff `mat` (other laws keep the point loop). [`AssumedMembrane::element`] uses it
+    /// only when called with the same material.
+    pub fn precompute_linear(
+        &mut self,
+        table: &BasisTable,
+        refs: &[RefPoint],
+        mat: &ShellMaterial,
+    ) {
+        if mat.membrane_law() != super::material::MembraneLaw::SaintVenantKirchhoff {
+            self.linear = None;
+            return;
+        }
+        let nm = self.nm;
+        let d = (0..self.ginv.len())
+            .into_par_iter()
+            .map(|t| {
+                let mut dc = [0.0; NM * NM];
+                let mut lm = [0.0; 3 * NM];
+                for q in table.points_of(t) {
+                    let rp = &refs[q];
+                    self.lambda_matrix(&self.lambda(t, table.qp_pos[q]), &mut lm);
+                    let qv = rp.voigt_transform();
+                    let ct: Matrix3<f64> =
+                        (table.qp_w[q] * rp.da()) * qv.transpose() * mat.membrane_stiffness() * qv;
+                    add_congruence(&lm, &ct, nm, &mut dc);
+                }
+                g_congruence(&self.ginv[t], &dc, nm)
+            })
+            .collect();
+        self.linear = Some(LinearMembrane { material: *mat, d });
     }
 
     /// Λ(ξ): packed R at a point from the coefficients (3 × nm, row-major in `out`).
@@ -534,54 +578,59 @@ impl AssumedMembrane {
         for r in 0..nm {
             coef[r] = (0..nm).map(|s| gi[r * nm + s] * m[s]).sum();
         }
-        // Energy, dW/dc and d²W/dc² over the points of the element's rule (R is linear).
         let want_k = ke.is_some();
-        let mut energy = 0.0;
-        let mut gc = [0.0; NM];
-        let mut dc = [0.0; NM * NM];
-        let mut lm = [0.0; 3 * NM];
-        for q in table.points_of(t) {
-            let rp = &refs[q];
-            let lam = self.lambda(t, table.qp_pos[q]);
-            self.lambda_matrix(&lam, &mut lm);
-            let mut rq = V3::zeros();
-            for c in 0..3 {
-                rq[c] = (0..nm).map(|j| lm[c * nm + j] * coef[j]).sum();
+        // D (nm × nm): ½ mᵀ D m is the energy for St. Venant-Kirchhoff; otherwise the Hessian
+        // of the energy in m at this state.
+        let mut d = [0.0; NM * NM];
+        let mut mu = [0.0; NM];
+        let energy;
+        if let Some(lin) = self.linear.as_ref().filter(|l| l.material == *mat) {
+            d = lin.d[t];
+            for r in 0..nm {
+                mu[r] = (0..nm).map(|k| d[r * nm + k] * m[k]).sum();
             }
-            let qv = rp.voigt_transform();
-            let (wm, nn, dn) = mat.membrane_response(&(qv * rq));
-            let wda = table.qp_w[q] * rp.da();
-            energy += wda * wm;
-            let s = wda * qv.tr_mul(&nn);
-            for j in 0..nm {
-                gc[j] += (0..3).map(|c| lm[c * nm + j] * s[c]).sum::<f64>();
+            energy = 0.5 * (0..nm).map(|r| m[r] * mu[r]).sum::<f64>();
+            if fe.is_none() && !want_k {
+                return energy;
             }
-            if want_k {
-                let ct: Matrix3<f64> = wda * qv.transpose() * dn * qv;
-                for i in 0..nm {
-                    for j in 0..nm {
-                        let mut v = 0.0;
-                        for a in 0..3 {
-                            let la = lm[a * nm + i];
-                            if la == 0.0 {
-                                continue;
-                            }
-                            for b in 0..3 {
-                                v += la * ct[(a, b)] * lm[b * nm + j];
-                            }
-                        }
-                        dc[i * nm + j] += v;
-                    }
+        } else {
+            // Energy, dW/dc and d²W/dc² over the points of the element's rule (R is linear).
+            let mut w = 0.0;
+            let mut gc = [0.0; NM];
+            let mut dc = [0.0; NM * NM];
+            let mut lm = [0.0; 3 * NM];
+            for q in table.points_of(t) {
+                let rp = &refs[q];
+                let lam = self.lambda(t, table.qp_pos[q]);
+                self.lambda_matrix(&lam, &mut lm);
+                let mut rq = V3::zeros();
+                for c in 0..3 {
+                    rq[c] = (0..nm).map(|j| lm[c * nm + j] * coef[j]).sum();
+                }
+                let qv = rp.voigt_transform();
+                let (wm, nn, dn) = mat.membrane_response(&(qv * rq));
+                let wda = table.qp_w[q] * rp.da();
+                w += wda * wm;
+                let s = wda * qv.tr_mul(&nn);
+                for j in 0..nm {
+                    gc[j] += (0..3).map(|c| lm[c * nm + j] * s[c]).sum::<f64>();
+                }
+                if want_k {
+                    let ct: Matrix3<f64> = wda * qv.transpose() * dn * qv;
+                    add_congruence(&lm, &ct, nm, &mut dc);
                 }
             }
-        }
-        if fe.is_none() && !want_k {
-            return energy;
-        }
-        // μ = G⁻ᵀ gc: f = Jᵀ μ.
-        let mut mu = [0.0; NM];
-        for r in 0..nm {
-            mu[r] = (0..nm).map(|j| gi[j * nm + r] * gc[j]).sum();
+            energy = w;
+            if fe.is_none() && !want_k {
+                return energy;
+            }
+            // μ = G⁻ᵀ gc: f = Jᵀ μ.
+            for r in 0..nm {
+                mu[r] = (0..nm).map(|j| gi[j * nm + r] * gc[j]).sum();
+            }
+            if want_k {
+                d = g_congruence(gi, &dc, nm);
+            }
         }
         if let Some(fe) = fe {
             for r in 0..nm {
@@ -611,28 +660,24 @@ impl AssumedMembrane {
                 }
             }
         }
-        // Material part Jᵀ D J, D = G⁻ᵀ dc G⁻¹.
-        let mut tmp = [0.0; NM * NM];
-        for i in 0..nm {
-            for k in 0..nm {
-                tmp[i * nm + k] = (0..nm).map(|l| dc[i * nm + l] * gi[l * nm + k]).sum();
-            }
-        }
-        let mut d = [0.0; NM * NM];
+        // Material part Jᵀ D J (symmetric: the upper triangle, then mirrored).
+        scratch.resize(ndof + 2 * nm * ndof, 0.0);
+        let (head, dj) = scratch.split_at_mut(ndof + nm * ndof);
+        let jac = &head[ndof..];
         for r in 0..nm {
-            for k in 0..nm {
-                d[r * nm + k] = (0..nm).map(|i| gi[i * nm + r] * tmp[i * nm + k]).sum();
+            for col in 0..ndof {
+                dj[r * ndof + col] = (0..nm).map(|k| d[r * nm + k] * jac[k * ndof + col]).sum();
             }
         }
-        // Column by column: (D J)_col, then Jᵀ (D J)_col.
-        let mut dj = [0.0; NM];
-        for col in 0..ndof {
-            for r in 0..nm {
-                dj[r] = (0..nm).map(|k| d[r * nm + k] * jac[k * ndof + col]).sum();
-            }
-            for a in 0..ndof {
-                let v: f64 = (0..nm).map(|r| jac[r * ndof + a] * dj[r]).sum();
+        for a in 0..ndof {
+            for col in a..ndof {
+                let v: f64 = (0..nm)
+                    .map(|r| jac[r * ndof + a] * dj[r * ndof + col])
+                    .sum();
                 ke[a * ndof + col] += v;
+                if col != a {
+                    ke[col * ndof + a] += v;
+                }
             }
         }
         energy
@@ -687,6 +732,38 @@ fn quadratic_moments(
         }
         m[r] = 0.5 * (0..ndof).map(|i| xt[i] * jr[i]).sum::<f64>();
     }
+}
+
+/// dc += Lᵀ C L for L = `lm` (3 × nm, row-major) and a symmetric C.
+fn add_congruence(lm: &[f64; 3 * NM], ct: &Matrix3<f64>, nm: usize, dc: &mut [f64; NM * NM]) {
+    let mut cl = [0.0; 3 * NM];
+    for a in 0..3 {
+        for j in 0..nm {
+            cl[a * nm + j] = (0..3).map(|b| ct[(a, b)] * lm[b * nm + j]).sum();
+        }
+    }
+    for i in 0..nm {
+        for j in 0..nm {
+            dc[i * nm + j] += (0..3).map(|a| lm[a * nm + i] * cl[a * nm + j]).sum::<f64>();
+        }
+    }
+}
+
+/// G⁻ᵀ dc G⁻¹ (nm × nm, row-major).
+fn g_congruence(gi: &[f64; NM * NM], dc: &[f64; NM * NM], nm: usize) -> [f64; NM * NM] {
+    let mut tmp = [0.0; NM * NM];
+    for i in 0..nm {
+        for k in 0..nm {
+            tmp[i * nm + k] = (0..nm).map(|l| dc[i * nm + l] * gi[l * nm + k]).sum();
+        }
+    }
+    let mut d = [0.0; NM * NM];
+    for r in 0..nm {
+        for k in 0..nm {
+            d[r * nm + k] = (0..nm).map(|i| gi[i * nm + r] * tmp[i * nm + k]).sum();
+        }
+    }
+    d
 }
 
 /// λ(ξ) of an affine barycentric map.

@@ -435,6 +435,6 @@ pub fn self_weight(model: &ShellModel, density: f64, g: V3) -> Result<Vec<f64>> 
             "density must be finite and non-negative, got {density}"
         )));
     }
-    let s = density * model.material.thickness();
+    let s = density * model.material().thickness();
     surface_load(model, [s * g[0], s * g[1], s * g[2]])
 }

@@ -15,6 +15,7 @@
 pub mod assumed;
 pub mod element;
 pub mod geometry;
+pub(crate) mod jet_kernel;
 pub mod kinematics;
 pub mod loads;
 pub mod material;

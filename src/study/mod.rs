@@ -2,6 +2,7 @@
 pub mod basis;
 pub mod bench;
 pub mod bench_dynamics;
+pub mod bench_points;
 pub mod bench_shell;
 pub mod dynamics;
 pub mod membrane;
