@@ -89,6 +89,8 @@ pub struct Timings {
     pub factorization: Duration,
     pub solve: Duration,
     pub residuals: usize,
+    /// Iteration blocks formed with the stiffness (tangent assemblies of every body).
+    pub tangents: usize,
     pub factorizations: usize,
     pub solves: usize,
 }
@@ -370,6 +372,9 @@ impl Multibody {
     /// Fills each body's iteration block `c_m M + c_k K_t(q)` (values on the body pattern).
     pub fn form_blocks(&mut self, q: &[f64], coef: MatrixCoefficients) -> Result<()> {
         let t0 = Instant::now();
+        if coef.c_k != 0.0 {
+            self.times.tangents += 1;
+        }
         for b in &mut self.bodies {
             if coef.c_k != 0.0 {
                 b.load_positions(q);

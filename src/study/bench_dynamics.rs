@@ -38,6 +38,10 @@ pub struct BenchRow {
     pub ms_per_step: f64,
     pub residual_ms_per_step: f64,
     pub tangent_ms_per_step: f64,
+    /// Residual time per evaluation and stiffness quadrature point (all bodies), ns.
+    pub residual_ns_per_point: f64,
+    /// Tangent assembly time per assembly and point, ns.
+    pub tangent_ns_per_point: f64,
     pub factorization_ms_per_step: f64,
     pub solve_ms_per_step: f64,
     pub newton_per_step: f64,
@@ -49,6 +53,23 @@ pub struct BenchRow {
     pub final_z_d: f64,
     /// max |λ − λ_multipliers| at the end (N); 0 for the multiplier form itself.
     pub reaction_difference: f64,
+}
+
+/// Time per call and stiffness quadrature point of all bodies, ns (NaN without calls).
+fn per_point(
+    t: std::time::Duration,
+    calls: usize,
+    mb: &crate::dynamics::multibody::Multibody,
+) -> f64 {
+    let points: usize = mb
+        .bodies
+        .iter()
+        .map(|b| b.body.model.table.num_points())
+        .sum();
+    if calls == 0 || points == 0 {
+        return f64::NAN;
+    }
+    1e9 * t.as_secs_f64() / (calls * points) as f64
 }
 
 /// Peak resident memory of this process (VmHWM, KiB) from /proc/self/status.
@@ -115,6 +136,16 @@ pub fn bench(scene: &DynamicScene, base: &Path, o: &BenchOptions) -> Result<Vec<
             ms_per_step: 1e3 * wall / steps as f64,
             residual_ms_per_step: ms(t1.residual, t0.residual),
             tangent_ms_per_step: ms(t1.tangent, t0.tangent),
+            residual_ns_per_point: per_point(
+                t1.residual - t0.residual,
+                t1.residuals - t0.residuals,
+                &sim.mb,
+            ),
+            tangent_ns_per_point: per_point(
+                t1.tangent - t0.tangent,
+                t1.tangents - t0.tangents,
+                &sim.mb,
+            ),
             factorization_ms_per_step: ms(t1.factorization, t0.factorization),
             solve_ms_per_step: ms(t1.solve, t0.solve),
             newton_per_step: newton as f64 / steps as f64,
@@ -203,6 +234,12 @@ fn bench_eliminated(
         ms_per_step: 1e3 * wall / nsteps as f64,
         residual_ms_per_step: ms(t1.residual, t0.residual),
         tangent_ms_per_step: ms(t1.tangent, t0.tangent),
+        residual_ns_per_point: per_point(
+            t1.residual - t0.residual,
+            t1.residuals - t0.residuals,
+            &el.mb,
+        ),
+        tangent_ns_per_point: per_point(t1.tangent - t0.tangent, t1.tangents - t0.tangents, &el.mb),
         factorization_ms_per_step: ms(t1.factorization, t0.factorization),
         solve_ms_per_step: ms(t1.solve, t0.solve),
         newton_per_step: newton as f64 / nsteps as f64,
@@ -218,11 +255,11 @@ fn bench_eliminated(
 /// The table `rkdms bench dynamics` prints.
 pub fn format_table(rows: &[BenchRow]) -> String {
     let mut s = String::from(
-        "form         mesh  dofs  qp/el  steps  RTF       ms/step  resid  tangent  factor  solve  newton/step  fact/step  VmHWM(MiB)  drift/(mgR)  z_D(end)  |Δλ|\n",
+        "form         mesh  dofs  qp/el  steps  RTF       ms/step  resid  tangent  factor  solve  resid-ns/pt  tan-ns/pt  newton/step  fact/step  VmHWM(MiB)  drift/(mgR)  z_D(end)  |Δλ|\n",
     );
     for r in rows {
         s.push_str(&format!(
-            "{:<12} {:>4} {:>5} {:>6.1} {:>6}  {:<8.4} {:>8.2} {:>6.2} {:>8.2} {:>7.2} {:>6.2} {:>12.2} {:>10.2} {:>11.1}  {:.3e}  {:.6}  {:.2e}\n",
+            "{:<12} {:>4} {:>5} {:>6.1} {:>6}  {:<8.4} {:>8.2} {:>6.2} {:>8.2} {:>7.2} {:>6.2} {:>12.0} {:>10.0} {:>12.2} {:>10.2} {:>11.1}  {:.3e}  {:.6}  {:.2e}\n",
             r.form,
             r.mesh,
             r.dofs,
@@ -234,6 +271,8 @@ pub fn format_table(rows: &[BenchRow]) -> String {
             r.tangent_ms_per_step,
             r.factorization_ms_per_step,
             r.solve_ms_per_step,
+            r.residual_ns_per_point,
+            r.tangent_ns_per_point,
             r.newton_per_step,
             r.factorizations_per_step,
             r.vm_hwm_kib.map(|k| k as f64 / 1024.0).unwrap_or(f64::NAN),
