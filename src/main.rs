@@ -120,6 +120,19 @@ enum Bench {
         /// Print one JSON array on stdout.
         #[arg(long)]
         json: bool,
+        /// Set-up table: n × n × 2 meshes of --scene (comma-separated).
+        #[arg(long, default_value = "16,32,64")]
+        meshes: String,
+        /// Static scene with a rectangle mesh for the set-up table.
+        #[arg(long, default_value = "scenes/pullout_cylinder.json")]
+        scene: PathBuf,
+        /// Which tables: all, setup (peak memory and set-up time per mesh) or iterations
+        /// (time per Newton iteration on the paper's cases).
+        #[arg(long, default_value = "all")]
+        only: String,
+        /// Internal: measure one mesh of the set-up table in this process and print its row.
+        #[arg(long, hide = true)]
+        child_setup: Option<usize>,
     },
     /// Overhead of fmi2DoStep + fmi2GetReal over direct calls of the model behind the FMU.
     Fmu {
@@ -318,8 +331,23 @@ fn main() -> ExitCode {
                     quadrature,
                     membrane_strain,
                     json,
+                    meshes,
+                    scene,
+                    only,
+                    child_setup,
                 },
-        } => bench_shell(large, &quadrature, &membrane_strain, json),
+        } => match child_setup {
+            Some(n) => bench_shell_child(&scene, n, quadrature.as_deref()),
+            None => bench_shell(
+                large,
+                &quadrature,
+                &membrane_strain,
+                json,
+                &meshes,
+                &scene,
+                &only,
+            ),
+        },
         Command::Bench {
             what:
                 Bench::Fmu {
@@ -626,26 +654,83 @@ fn bench_points(
     Ok(())
 }
 
+/// Parses "16,32,64" (each a positive cell count).
+fn parse_meshes(s: &str) -> rkdms::Result<Vec<usize>> {
+    s.split(',')
+        .map(|t| match t.trim().parse::<usize>() {
+            Ok(n) if n > 0 => Ok(n),
+            _ => Err(rkdms::Error::Input(format!(
+                "--meshes: '{t}' is not a positive cell count (e.g. 16,32,64)"
+            ))),
+        })
+        .collect()
+}
+
+fn bench_shell_child(
+    scene: &std::path::Path,
+    n: usize,
+    quadrature: Option<&str>,
+) -> rkdms::Result<()> {
+    let row = rkdms::study::bench_shell::setup_row(scene, n, quadrature)?;
+    println!("{}", serde_json::to_string(&row).expect("row serializes"));
+    Ok(())
+}
+
 fn bench_shell(
     large: bool,
     quadrature: &Option<String>,
     membrane: &str,
     json: bool,
+    meshes: &str,
+    scene: &std::path::Path,
+    only: &str,
 ) -> rkdms::Result<()> {
-    let quadrature = match quadrature {
-        Some(q) => q.clone(),
-        None => rkdms::quadrature::Rule::default().to_string(),
+    let (setup, iterations) = match only {
+        "all" => (true, true),
+        "setup" => (true, false),
+        "iterations" => (false, true),
+        o => {
+            return Err(rkdms::Error::Input(format!(
+                "--only: '{o}' is not all, setup or iterations"
+            )));
+        }
     };
+    let meshes = parse_meshes(meshes)?;
     let membrane = membrane.parse()?;
-    let rows = rkdms::study::bench_shell::run(large, &quadrature, membrane, &mut |line| {
+    let mut progress = |line: &str| {
         if json {
             eprintln!("{line}")
         } else {
             println!("{line}")
         }
-    })?;
+    };
+    let mut out = serde_json::Map::new();
+    if setup {
+        let exe = std::env::current_exe().map_err(|e| {
+            rkdms::Error::Input(format!("bench shell: cannot find this executable: {e}"))
+        })?;
+        let (rows, growth) = rkdms::study::bench_shell::setup_rows(
+            &exe,
+            scene,
+            &meshes,
+            quadrature.as_deref(),
+            &mut progress,
+        )?;
+        out.insert(
+            "setup".into(),
+            serde_json::json!({"rows": rows, "growth": growth}),
+        );
+    }
+    if iterations {
+        let quadrature = match quadrature {
+            Some(q) => q.clone(),
+            None => rkdms::quadrature::Rule::default().to_string(),
+        };
+        let rows = rkdms::study::bench_shell::run(large, &quadrature, membrane, &mut progress)?;
+        out.insert("iterations".into(), serde_json::json!(rows));
+    }
     if json {
-        println!("{}", serde_json::to_string(&rows).expect("rows serialize"));
+        println!("{}", serde_json::Value::Object(out));
     }
     Ok(())
 }

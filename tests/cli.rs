@@ -137,6 +137,64 @@ fn bench_basis_reports_times() {
 }
 
 #[test]
+fn bench_shell_reports_setup_memory_and_time_per_mesh() {
+    let out = rkdms()
+        .args([
+            "bench", "shell", "--only", "setup", "--meshes", "2,3", "--json", "--scene",
+        ])
+        .arg(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/scenes/pullout_cylinder.json"
+        ))
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let rows = v["setup"]["rows"].as_array().unwrap();
+    assert_eq!(rows.len(), 2);
+    let pos = |r: &serde_json::Value, k: &str| {
+        let x = r[k].as_f64().unwrap_or_else(|| panic!("{k}: {r}"));
+        assert!(x.is_finite() && x > 0.0, "{k}: {r}");
+        x
+    };
+    for (r, mesh) in rows.iter().zip(["2x2x2", "3x3x2"]) {
+        assert_eq!(r["mesh"], mesh);
+        pos(r, "setup_cpu_us_per_dof");
+        pos(r, "solve_seconds");
+        pos(&r["sizes"], "dofs");
+        // /proc is there on the Linux machines this runs on.
+        pos(r, "peak_bytes_per_dof");
+        assert!(pos(r, "peak_mib") >= pos(r, "setup_peak_mib"));
+        let names: Vec<&str> = r["stages"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|s| s["name"].as_str().unwrap())
+            .collect();
+        for n in [
+            "table",
+            "geometry",
+            "model",
+            "tangent+factorization",
+            "solve",
+        ] {
+            assert!(names.contains(&n), "{names:?}");
+        }
+    }
+    assert!(v["setup"]["growth"]["setup_cpu"].as_f64().is_some());
+    for bad in [["--meshes", "4,x"], ["--only", "everything"]] {
+        let out = rkdms().args(["bench", "shell"]).args(bad).output().unwrap();
+        assert!(!out.status.success());
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(bad[0]), "{err}");
+    }
+}
+
+#[test]
 fn bad_arguments_are_clear_errors() {
     let out = rkdms()
         .args(["bench", "basis", "--n", "0"])

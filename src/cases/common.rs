@@ -9,7 +9,7 @@ use crate::linalg::{Assembler, solve_lu};
 use crate::mesh::Mesh;
 use crate::quadrature::Rule;
 use crate::shell::ShellMaterial;
-use crate::shell::geometry::{SurfaceMap, control_points_l2, control_points_qi};
+use crate::shell::geometry::{SurfaceMap, control_points_l2_rule, control_points_qi};
 use crate::shell::model::ShellModel;
 use crate::shell::statics::ShellStatic;
 use crate::solver::StaticSystem;
@@ -42,10 +42,7 @@ impl Body {
         let table = built.table(&cfg.quadrature)?;
         let x0 = match geometry {
             Geometry::Qi => control_points_qi(built.basis(), map),
-            Geometry::L2 => {
-                let fine = built.table(&l2_rule(cfg.basis))?;
-                control_points_l2(built.basis(), &fine, map)?
-            }
+            Geometry::L2 => control_points_l2_rule(built.basis(), &l2_rule(cfg.basis), map)?,
         };
         let model = ShellModel::new(table, x0, material)?
             .with_membrane_strain(cfg.membrane, built.basis())?;

@@ -47,9 +47,6 @@ pub struct EliminationStats {
     pub rank: usize,
     /// `num_rows − rank`: rows that are linear combinations of others (including zero rows).
     pub num_redundant: usize,
-    /// Rows found to depend on earlier rows of their component (greedy scan in row order);
-    /// informational, normally `num_redundant` entries.
-    pub redundant_rows: Vec<usize>,
     /// Number of connected constraint components.
     pub num_components: usize,
     /// Largest DOF set of a component.
@@ -91,6 +88,11 @@ pub struct ConstraintElimination {
     /// Reduced index of each free (unconstrained) DOF, `usize::MAX` for constrained ones.
     free_index: Vec<usize>,
     stats: EliminationStats,
+    /// Empty rows with g = 0, and the (rows, DOFs) of the components with redundant rows: enough
+    /// for [`ConstraintElimination::redundant_rows`] to name them on demand (the scan costs
+    /// |rows| · rank · |DOFs|, more than the SVD, and only reports need it).
+    empty_rows: Vec<usize>,
+    deferred: Vec<(Vec<usize>, Vec<usize>)>,
 }
 
 struct Component {
@@ -101,7 +103,6 @@ struct Component {
     /// Particular solution on `dofs`.
     u_s: Vec<f64>,
     inconsistent: Vec<(usize, f64)>,
-    redundant: Vec<usize>,
 }
 
 impl ConstraintElimination {
@@ -165,10 +166,13 @@ impl ConstraintElimination {
             .map(|(rs, dofs)| component(&cleaned, rs, dofs))
             .collect();
         let mut comps_ok = Vec::with_capacity(comps.len());
-        for c in comps {
+        let mut deferred = Vec::new();
+        for (c, rs) in comps.into_iter().zip(&comp_rows) {
             let c = c?;
             inconsistent.extend_from_slice(&c.inconsistent);
-            redundant_rows.extend_from_slice(&c.redundant);
+            if rs.len() > c.rank {
+                deferred.push((rs.clone(), c.dofs.clone()));
+            }
             comps_ok.push(c);
         }
         let comps = comps_ok;
@@ -193,7 +197,6 @@ impl ConstraintElimination {
                 listed.join(", ")
             )));
         }
-        redundant_rows.sort_unstable();
 
         // Reduced numbering: walk the DOFs; a free DOF gets one column, the smallest DOF of a
         // component gets the component's null-space columns.
@@ -243,7 +246,6 @@ impl ConstraintElimination {
             num_rows: rows.len(),
             rank,
             num_redundant: rows.len() - rank,
-            redundant_rows,
             num_components: comps.len(),
             largest_component_dofs: comps.iter().map(|c| c.dofs.len()).max().unwrap_or(0),
             num_constrained_dofs: comps.iter().map(|c| c.dofs.len()).sum(),
@@ -259,7 +261,36 @@ impl ConstraintElimination {
             rows: cleaned,
             free_index,
             stats,
+            empty_rows: redundant_rows,
+            deferred,
         })
+    }
+
+    /// Rows that depend on earlier rows of their component (greedy Gram–Schmidt in row order),
+    /// and empty rows with g = 0; normally `num_redundant` entries, sorted. Computed on each call.
+    pub fn redundant_rows(&self) -> Vec<usize> {
+        let mut out = self.empty_rows.clone();
+        for (rs, dofs) in &self.deferred {
+            let (c, _) = normalized_rows(&self.rows, rs, dofs, rs.len());
+            let mut basis: Vec<DVector<f64>> = Vec::new();
+            for (li, &ri) in rs.iter().enumerate() {
+                let mut w = c.row(li).transpose();
+                for _ in 0..2 {
+                    for q in &basis {
+                        let d = q.dot(&w);
+                        w.axpy(-d, q, 1.0);
+                    }
+                }
+                let nw = w.norm();
+                if nw <= RANK_TOL {
+                    out.push(ri);
+                } else {
+                    basis.push(w / nw);
+                }
+            }
+        }
+        out.sort_unstable();
+        out
     }
 
     /// DOFs of the full system.
@@ -533,30 +564,16 @@ fn component(rows: &[ConstraintRow], comp_rows: &[usize], dofs: Vec<usize>) -> R
     let local = |d: usize| dofs.binary_search(&d).expect("component DOF");
     // Row-normalized C_S, padded with zero rows to at least |S| rows so that the SVD returns
     // the full right singular basis.
-    let mut c = DMatrix::<f64>::zeros(mm, ns);
-    let mut g = DVector::<f64>::zeros(mm);
-    for (li, &ri) in comp_rows.iter().enumerate() {
-        let (coef, gi) = &rows[ri];
-        let amax = coef.iter().map(|(_, v)| v.abs()).fold(0.0, f64::max);
-        let norm = amax
-            * coef
-                .iter()
-                .map(|(_, v)| (v / amax).powi(2))
-                .sum::<f64>()
-                .sqrt();
-        for &(d, v) in coef {
-            c[(li, local(d))] = v / norm;
-        }
-        g[li] = gi / norm;
-    }
-    let c_rows = c.rows(0, m).into_owned();
-    let svd = SVD::try_new(c, true, true, f64::EPSILON, 0).ok_or_else(|| {
+    let (c, g) = normalized_rows(rows, comp_rows, &dofs, mm);
+    // Homogeneous rows (symmetry, clamping) need no particular solution, so no U: it is most of
+    // the cost of a tall component, and V and σ do not depend on it (bitwise).
+    let homogeneous = g.iter().all(|&x| x == 0.0);
+    let svd = SVD::try_new(c, !homogeneous, true, f64::EPSILON, 0).ok_or_else(|| {
         Error::Linalg(format!(
             "constraint elimination: SVD did not converge for the component of rows starting at {}",
             comp_rows[0]
         ))
     })?;
-    let u = svd.u.as_ref().expect("U requested");
     let vt = svd.v_t.as_ref().expect("V requested");
     let sigma = &svd.singular_values;
     let smax = sigma.iter().copied().fold(0.0, f64::max);
@@ -565,8 +582,10 @@ fn component(rows: &[ConstraintRow], comp_rows: &[usize], dofs: Vec<usize>) -> R
     let mut null_idx = Vec::new();
     for i in 0..ns {
         if sigma[i] > tol {
-            let coef = u.column(i).dot(&g) / sigma[i];
-            u_s += vt.row(i).transpose() * coef;
+            if let Some(u) = svd.u.as_ref() {
+                let coef = u.column(i).dot(&g) / sigma[i];
+                u_s += vt.row(i).transpose() * coef;
+            }
         } else {
             null_idx.push(i);
         }
@@ -591,34 +610,41 @@ fn component(rows: &[ConstraintRow], comp_rows: &[usize], dofs: Vec<usize>) -> R
         }
     }
 
-    // Name the redundant rows: greedy Gram–Schmidt in row order (only if there are any).
-    let mut redundant = Vec::new();
-    if m > rank {
-        let mut basis: Vec<DVector<f64>> = Vec::new();
-        for (li, &ri) in comp_rows.iter().enumerate() {
-            let mut w = c_rows.row(li).transpose();
-            for _ in 0..2 {
-                for q in &basis {
-                    let d = q.dot(&w);
-                    w.axpy(-d, q, 1.0);
-                }
-            }
-            let nw = w.norm();
-            if nw <= RANK_TOL {
-                redundant.push(ri);
-            } else {
-                basis.push(w / nw);
-            }
-        }
-    }
     Ok(Component {
         dofs,
         rank,
         null,
         u_s: u_s.iter().copied().collect(),
         inconsistent,
-        redundant,
     })
+}
+
+/// The component's rows divided by their norms (`nrows` ≥ |rows| rows, zero-padded) on the
+/// local numbering of `dofs`, and the right-hand side scaled alike.
+fn normalized_rows(
+    rows: &[ConstraintRow],
+    comp_rows: &[usize],
+    dofs: &[usize],
+    nrows: usize,
+) -> (DMatrix<f64>, DVector<f64>) {
+    let local = |d: usize| dofs.binary_search(&d).expect("component DOF");
+    let mut c = DMatrix::<f64>::zeros(nrows, dofs.len());
+    let mut g = DVector::<f64>::zeros(nrows);
+    for (li, &ri) in comp_rows.iter().enumerate() {
+        let (coef, gi) = &rows[ri];
+        let amax = coef.iter().map(|(_, v)| v.abs()).fold(0.0, f64::max);
+        let norm = amax
+            * coef
+                .iter()
+                .map(|(_, v)| (v / amax).powi(2))
+                .sum::<f64>()
+                .sqrt();
+        for &(d, v) in coef {
+            c[(li, local(d))] = v / norm;
+        }
+        g[li] = gi / norm;
+    }
+    (c, g)
 }
 
 /// CSC transpose.
@@ -833,7 +859,7 @@ mod tests {
         let s = el.stats();
         assert_eq!(s.rank, 6);
         assert_eq!(s.num_redundant, 0);
-        assert!(s.redundant_rows.is_empty());
+        assert!(el.redundant_rows().is_empty());
         assert_eq!(s.num_components, 4); // {0,1,6,7}, {2,3,4}, {5}, {9,10,11}
         assert_eq!(s.largest_component_dofs, 4);
         assert_eq!(el.num_reduced(), 14 - 6);
@@ -862,7 +888,35 @@ mod tests {
         assert_eq!(s.num_rows, 9);
         assert_eq!(s.rank, 6);
         assert_eq!(s.num_redundant, 3);
-        assert_eq!(s.redundant_rows, vec![6, 7, 8]);
+        assert_eq!(el.redundant_rows(), vec![6, 7, 8]);
+    }
+
+    /// Homogeneous components skip U in the SVD; the null-space basis must be bitwise the one
+    /// of the same rows with a (consistent) nonzero right-hand side, which computes U.
+    #[test]
+    fn homogeneous_rows_give_the_same_basis_as_inhomogeneous_ones() {
+        let coefs: Vec<Vec<(usize, f64)>> = vec![
+            vec![(0, 1.0), (1, 2.0), (4, -0.5)],
+            vec![(1, 1.0), (2, -1.0)],
+            vec![(0, 2.0), (1, 4.0), (4, -1.0)], // 2 × row 0
+            vec![(2, 0.3), (4, 1.0), (5, 0.7)],
+        ];
+        let g = [1.0, -0.5, 2.0, 0.25];
+        let hom: Vec<ConstraintRow> = coefs.iter().map(|c| (c.clone(), 0.0)).collect();
+        let inh: Vec<ConstraintRow> = coefs.iter().cloned().zip(g).collect();
+        let (a, b) = (
+            ConstraintElimination::new(8, &hom).unwrap(),
+            ConstraintElimination::new(8, &inh).unwrap(),
+        );
+        let (ta, tb) = (a.t(), b.t());
+        assert_eq!(ta.symbolic().col_ptr(), tb.symbolic().col_ptr());
+        assert_eq!(ta.symbolic().row_idx(), tb.symbolic().row_idx());
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(ta.val()), bits(tb.val()));
+        assert_eq!(a.redundant_rows(), vec![2]);
+        assert_eq!(b.redundant_rows(), vec![2]);
+        let u = b.expand(&vec![0.0; b.num_reduced()]);
+        assert!(b.max_violation(&u) < 1e-12);
     }
 
     #[test]

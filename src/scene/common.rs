@@ -14,6 +14,7 @@ use crate::shell::geometry::{self, SurfaceMap};
 use crate::shell::model::ShellModel;
 use crate::shell::{MembraneLaw, ShellMaterial};
 use crate::study::basis::{BasisKind, Built, Config};
+use crate::study::stages::Stages;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
@@ -358,15 +359,41 @@ pub fn build_body(
     control_points: ControlPoints,
     base: &Path,
 ) -> Result<Body> {
+    build_body_staged(
+        mesh,
+        map,
+        basis,
+        material,
+        control_points,
+        base,
+        &mut Stages::disabled(),
+    )
+}
+
+/// [`build_body`] with the time and memory of each stage recorded in `stages` ("mesh+basis",
+/// "table", "geometry", "model").
+pub fn build_body_staged(
+    mesh: &MeshSpec,
+    map: &MapSpec,
+    basis: &BasisSpec,
+    material: &MaterialSpec,
+    control_points: ControlPoints,
+    base: &Path,
+    stages: &mut Stages,
+) -> Result<Body> {
     let material = material.build()?;
     let mesh = mesh.build(base)?;
     let built = basis.build(mesh)?;
+    stages.mark("mesh+basis");
     let rule = basis.rule()?;
     let table = built.table(&rule)?;
+    stages.mark("table");
     if let MapSpec::ControlPointsFile { path } = map {
         let x0 = read_control_points(&base.join(path), built.basis().num_functions())?;
+        stages.mark("geometry");
         let model = ShellModel::new(table, x0, material)?
             .with_membrane_strain(basis.membrane_strain, built.basis())?;
+        stages.mark("model");
         return Ok(Body {
             basis: built,
             model,
@@ -383,13 +410,14 @@ pub fn build_body(
             if fit_rule == rule {
                 geometry::control_points_l2(built.basis(), &table, &*surface)?
             } else {
-                let fit = built.table(&fit_rule)?;
-                geometry::control_points_l2(built.basis(), &fit, &*surface)?
+                geometry::control_points_l2_rule(built.basis(), &fit_rule, &*surface)?
             }
         }
     };
+    stages.mark("geometry");
     let model = ShellModel::new(table, x0, material)?
         .with_membrane_strain(basis.membrane_strain, built.basis())?;
+    stages.mark("model");
     Ok(Body {
         basis: built,
         model,

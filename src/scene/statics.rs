@@ -10,7 +10,9 @@
 //! `state.json` (the last converged state, for `rkdms run --resume`).
 
 use super::RunOptions;
-use super::common::{BasisSpec, Body, ControlPoints, MapSpec, MaterialSpec, MeshSpec, build_body};
+use super::common::{
+    BasisSpec, Body, ControlPoints, MapSpec, MaterialSpec, MeshSpec, build_body, build_body_staged,
+};
 use crate::basis::{Basis, BasisPoint};
 use crate::cases::common::IndefiniteFallback;
 use crate::constraints::EdgePoints;
@@ -23,6 +25,7 @@ use crate::shell::statics::ShellStatic;
 use crate::solver::{
     ArcLength, LoadStepping, NewtonParams, PathFailureReason, PathPoint, StaticSystem,
 };
+use crate::study::stages::Stages;
 use serde::{Deserialize, Serialize};
 use std::ops::ControlFlow;
 use std::path::Path;
@@ -818,6 +821,75 @@ pub fn run(scene: &StaticScene, opts: &RunOptions) -> Result<serde_json::Value> 
         Some(p) => run_from(scene, opts, Some(&read_state(p)?)),
         None => run_from(scene, opts, None),
     }
+}
+
+/// Sizes of one set-up, from [`first_solve`].
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+pub struct SetupSizes {
+    pub dofs: usize,
+    pub free_dofs: usize,
+    pub elements: usize,
+    pub points: usize,
+    /// Mean nonzero functions per point.
+    pub support: f64,
+    /// Stored entries of the full stiffness pattern (both triangles).
+    pub nnz: usize,
+    /// max |u| of the first linear solve (a finite answer, not a result).
+    pub max_abs_u: f64,
+    /// Bytes of the basis table's arrays and of one precomputed reference point.
+    pub table_bytes: usize,
+    pub ref_point_bytes: usize,
+    /// Constraint elimination: components, the largest one's DOFs, rank, stored entries of T.
+    pub constraint_components: usize,
+    pub largest_component_dofs: usize,
+    pub constraint_rank: usize,
+    pub t_nnz: usize,
+}
+
+/// The set-up of a static scene up to its first linear solve from the unloaded state, stage by
+/// stage (those of [`build_body_staged`], then "constraints+loads", "static system", and the
+/// solve: "tangent+factorization" and "solve"). `rkdms bench shell` measures it.
+pub fn first_solve(scene: &StaticScene, base: &Path, stages: &mut Stages) -> Result<SetupSizes> {
+    let body = build_body_staged(
+        &scene.mesh,
+        &scene.map,
+        &scene.basis,
+        &scene.material,
+        scene.control_points,
+        base,
+        stages,
+    )?;
+    let rows = constraint_rows(&body, &scene.constraints)?;
+    let loads = load_vector(&body, &scene.material, &scene.loads)?;
+    stages.mark("constraints+loads");
+    let mut sys = ShellStatic::new(&body.model, &rows, loads.f)?;
+    sys.follower_pressure = loads.follower;
+    sys.edge_moment = loads.moment;
+    stages.mark("static system");
+    let u0 = vec![0.0; sys.dim()];
+    sys.factor_tangent(&u0, 0.0)?;
+    stages.mark("tangent+factorization");
+    let mut b = vec![0.0; sys.dim()];
+    sys.load_vector(&u0, &mut b)?;
+    sys.solve(&mut b)?;
+    stages.mark("solve");
+    let t = &body.model.table;
+    let st = sys.elim.stats();
+    Ok(SetupSizes {
+        dofs: body.model.num_dofs(),
+        free_dofs: sys.dim(),
+        elements: t.num_elements(),
+        points: t.num_points(),
+        support: t.mean_support(),
+        nnz: body.model.pattern().nnz(),
+        max_abs_u: b.iter().fold(0.0, |m, x| m.max(x.abs())),
+        table_bytes: t.bytes(),
+        ref_point_bytes: std::mem::size_of::<RefPoint>(),
+        constraint_components: st.num_components,
+        largest_component_dofs: st.largest_component_dofs,
+        constraint_rank: st.rank,
+        t_nnz: sys.elim.t().compute_nnz(),
+    })
 }
 
 /// Reads a state written by an earlier run.

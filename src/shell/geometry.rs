@@ -23,11 +23,12 @@
 //! Σ_a N_a c_a, not from the analytic map, so initial strains vanish.
 
 use super::super::basis::table::BasisTable;
-use super::super::basis::{Basis, Jet};
+use super::super::basis::{Basis, BasisPoint, Jet};
 use crate::error::{Error, Result};
 use crate::geom::Vec2;
-use crate::linalg::SpdSolver;
+use crate::linalg::{Assembler, DofPattern, SpdSolver};
 use crate::plate::{assemble_blocks, load_vector, pattern};
+use crate::quadrature::{QuadPoint, Rule, points};
 
 /// A smooth map (ξ, η) ↦ r ∈ R³ with first and second derivatives.
 pub trait SurfaceMap: Sync {
@@ -320,6 +321,110 @@ pub fn control_points_l2(
     let rhs = load_vector(table, n, 3, |q, v| {
         v.copy_from_slice(&map.position(&table.qp_pos[q]));
     });
+    solve_components(&asm, &rhs, n)
+}
+
+/// [`control_points_l2`] on the points of `rule`, without building a table: each element's
+/// points are evaluated, reduced to its mass matrix and load contributions, and dropped, so the
+/// fit costs no more memory than the assembled mass matrix (a table of an exact cell rule holds
+/// ~500 points per element). Bitwise identical to `control_points_l2` on
+/// `BasisTable::build(basis, None, rule)`: the same point order and the same sums.
+pub fn control_points_l2_rule(
+    basis: &dyn Basis,
+    rule: &Rule,
+    map: &dyn SurfaceMap,
+) -> Result<Vec<[f64; 3]>> {
+    use rayon::prelude::*;
+    /// Elements evaluated together (bounds the transient load contributions).
+    const BATCH: usize = 64;
+    /// One element: sorted nodes, the dense row-major mass matrix, and per function entry in
+    /// point order its node and the load terms w N_i r.
+    struct Elem {
+        nodes: Vec<u32>,
+        ke: Vec<f64>,
+        terms: Vec<(u32, [f64; 3])>,
+    }
+    let mesh = basis.mesh();
+    let n = basis.num_functions();
+    let ne = mesh.num_triangles();
+    let element = |bp: &mut BasisPoint, qps: &mut Vec<QuadPoint>, t: usize| -> Result<Elem> {
+        let tri = mesh.triangle_points(t);
+        let segs = if rule.uses_cells() {
+            basis.break_segments(t)
+        } else {
+            Vec::new()
+        };
+        points(rule, &tri, &segs, qps)?;
+        // First pass: the element's node set (needed for the local numbering).
+        let mut entries: Vec<(u32, f64)> = Vec::new();
+        let mut fn_end = Vec::with_capacity(qps.len());
+        for q in qps.iter() {
+            basis.eval(t, &q.p, bp)?;
+            entries.extend(bp.nodes.iter().copied().zip(bp.value.iter().copied()));
+            fn_end.push(entries.len());
+        }
+        let mut nodes: Vec<u32> = entries.iter().map(|e| e.0).collect();
+        nodes.sort_unstable();
+        nodes.dedup();
+        let k = nodes.len();
+        let local: Vec<usize> = entries
+            .iter()
+            .map(|e| nodes.binary_search(&e.0).unwrap_or(0))
+            .collect();
+        let mut ke = vec![0.0; k * k];
+        let mut terms = Vec::with_capacity(entries.len());
+        let mut start = 0;
+        for (q, &end) in qps.iter().zip(&fn_end) {
+            let w = q.w;
+            let r = map.position(&q.p);
+            for i in start..end {
+                let (li, vi) = (local[i], entries[i].1);
+                for j in start..end {
+                    ke[li * k + local[j]] += w * (vi * entries[j].1);
+                }
+                terms.push((entries[i].0, [w * vi * r[0], w * vi * r[1], w * vi * r[2]]));
+            }
+            start = end;
+        }
+        Ok(Elem { nodes, ke, terms })
+    };
+    let mut elem_nodes: Vec<Vec<u32>> = Vec::with_capacity(ne);
+    let mut ke_ptr = vec![0usize];
+    let mut kes: Vec<f64> = Vec::new();
+    let mut rhs = vec![0.0; 3 * n];
+    for start in (0..ne).step_by(BATCH) {
+        let batch: Vec<Result<Elem>> = (start..(start + BATCH).min(ne))
+            .into_par_iter()
+            .map_init(
+                || (BasisPoint::default(), Vec::new()),
+                |(bp, qps), t| element(bp, qps, t),
+            )
+            .collect();
+        for e in batch {
+            let e = e?;
+            // The load vector summed in global point order, as `load_vector` does.
+            for (a, v) in &e.terms {
+                for (c, vc) in v.iter().enumerate() {
+                    rhs[3 * *a as usize + c] += vc;
+                }
+            }
+            kes.extend_from_slice(&e.ke);
+            ke_ptr.push(kes.len());
+            elem_nodes.push(e.nodes);
+        }
+    }
+    let pat = std::sync::Arc::new(DofPattern::new(n, 1, &elem_nodes)?);
+    drop(elem_nodes);
+    let mut asm = Assembler::new(pat);
+    for e in 0..ne {
+        asm.add_element(e, &kes[ke_ptr[e]..ke_ptr[e + 1]]);
+    }
+    drop(kes);
+    solve_components(&asm, &rhs, n)
+}
+
+/// Solves M c = b for the three interleaved components of `rhs` (one factorization).
+fn solve_components(asm: &Assembler, rhs: &[f64], n: usize) -> Result<Vec<[f64; 3]>> {
     let solver = SpdSolver::from_matrix(asm.matrix())?;
     let mut out = vec![[0.0; 3]; n];
     for k in 0..3 {
@@ -618,6 +723,28 @@ mod tests {
         eprintln!("cylinder L2: (pos err, area rel err) {errs:?}");
         assert!(errs[0].0 / errs[1].0 > 6.0, "{errs:?}");
         assert!(errs[1].1 < errs[0].1, "{errs:?}");
+    }
+
+    #[test]
+    fn l2_without_a_table_is_bitwise_the_table_fit() {
+        let oct = Octant { radius: 0.5 };
+        let cyl = Cylinder { radius: 1.0 };
+        let mesh = triangle_domain(3, oct.side(), TriangleSplit::ThreeQuads).unwrap();
+        let dms = Dms::new(mesh, &KnotParams::default()).unwrap();
+        for r in [rule(), "gauss-deg4".parse::<Rule>().unwrap()] {
+            let table = BasisTable::build(&dms, None, &r).unwrap();
+            for map in [&oct as &dyn SurfaceMap, &cyl] {
+                let a = control_points_l2(&dms, &table, map).unwrap();
+                let b = control_points_l2_rule(&dms, &r, map).unwrap();
+                assert!(
+                    a.iter()
+                        .flatten()
+                        .zip(b.iter().flatten())
+                        .all(|(x, y)| x.to_bits() == y.to_bits()),
+                    "{r}"
+                );
+            }
+        }
     }
 
     #[test]

@@ -6,3 +6,4 @@ pub mod bench_points;
 pub mod bench_shell;
 pub mod dynamics;
 pub mod membrane;
+pub mod stages;
