@@ -10,6 +10,7 @@ import logging
 import os
 import sys
 import time
+import types
 
 from . import report, worker
 from .spec import SweepError, load
@@ -18,6 +19,15 @@ from .store import Store
 
 def _point_args(spec, fmu, pid, params):
     return (fmu, pid, spec.start_values(params), spec.outputs, spec.start_time, spec.stop_time, spec.step)
+
+
+def _by_value(f):
+    """A copy of f that plain pickle cannot find by name, so that distributed falls back to
+    cloudpickle, which sends it by value (its module is registered for that): the scheduler, which
+    unpickles the task graph, and the workers then need neither this package nor its path."""
+    g = types.FunctionType(f.__code__, f.__globals__, f.__name__, f.__defaults__, f.__closure__)
+    g.__qualname__, g.__module__, g.__doc__ = f.__qualname__, f.__module__, f.__doc__
+    return g
 
 
 def _failed(pid, msg):
@@ -59,6 +69,7 @@ def run(spec, out, scheduler=None, workers=2, serial=False, retry_failed=False, 
         from distributed import Client, LocalCluster, as_completed
         # The workers need fmpy and numpy, not this package: the task goes by value.
         cloudpickle.register_pickle_by_value(worker)
+        task = _by_value(worker.run_point)
         cluster = None
         try:
             if scheduler:
@@ -76,10 +87,12 @@ def run(spec, out, scheduler=None, workers=2, serial=False, retry_failed=False, 
             with client:
                 if not client.scheduler_info().get("workers"):
                     client.wait_for_workers(1, timeout=60)
+                echo(f"cluster ready after {time.perf_counter() - t0:.2f} s: "
+                     f"{len(client.scheduler_info().get('workers', {}))} workers")
                 fmu_future = client.scatter(fmu_bytes, broadcast=True, hash=True)
                 futures = {}
                 for pid, params in todo:
-                    f = client.submit(worker.run_point, *_point_args(spec, fmu_future, pid, params),
+                    f = client.submit(task, *_point_args(spec, fmu_future, pid, params),
                                       key=f"rkdms-point-{store.fp}-{pid}", pure=False, retries=0)
                     futures[f] = pid
                 for f in as_completed(futures):

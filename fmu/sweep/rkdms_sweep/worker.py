@@ -16,8 +16,17 @@ import time
 import zipfile
 import io
 
-_EXTRACTED = {}      # sha256 -> directory, per process
-_KEEP_ALIVE = []     # the last instance's fmpy callbacks: fmpy keeps one process-global logger proxy
+
+
+def _state():
+    """Per-process state, kept outside this module's globals (which travel with the pickled task):
+    extracted: sha256 -> directory; keep: the last instance's fmpy callbacks (fmpy keeps one
+    process-global logger proxy pointing at them)."""
+    import sys
+    st = getattr(sys, "_rkdms_sweep_state", None)
+    if st is None:
+        st = sys._rkdms_sweep_state = {"extracted": {}, "keep": []}
+    return st
 
 
 def _unzipdir(fmu):
@@ -26,7 +35,7 @@ def _unzipdir(fmu):
         with open(fmu, "rb") as f:
             fmu = f.read()
     digest = hashlib.sha256(fmu).hexdigest()
-    d = _EXTRACTED.get(digest)
+    d = _state()["extracted"].get(digest)
     if d is not None and os.path.isfile(os.path.join(d, "modelDescription.xml")):
         return d
     root = os.path.join(tempfile.gettempdir(), f"rkdms_sweep_fmu_{os.getuid()}", digest[:16])
@@ -40,7 +49,7 @@ def _unzipdir(fmu):
         except OSError:
             import shutil
             shutil.rmtree(tmp, ignore_errors=True)
-    _EXTRACTED[digest] = root
+    _state()["extracted"][digest] = root
     return root
 
 
@@ -65,7 +74,7 @@ def run_point(fmu, point_id, start_values, outputs, start_time, stop_time, step)
         d = _unzipdir(fmu)
         md = read_model_description(d)
         fmu_inst = instantiate_fmu(d, md, "CoSimulation", False, False, logger, None, None, False, False, None, False)
-        _KEEP_ALIVE[:] = [fmu_inst.callbacks, logger]
+        _state()["keep"][:] = [fmu_inst.callbacks, logger]
         res = simulate_fmu(d, model_description=md, fmu_instance=fmu_inst, start_time=start_time,
                            stop_time=stop_time, output_interval=step, start_values=dict(start_values),
                            output=list(outputs), validate=False)
