@@ -1,7 +1,7 @@
 """python -m rkdms_sweep.bench SWEEP_FILE [--workers 2] [--out DIR]: runs the sweep twice from
 scratch, the points one after another in this process (--serial) and on a LocalCluster of N worker
 processes, checks that the two are bitwise equal and prints both wall times (cluster start-up
-included) with the load average before and after."""
+included), the CPU time of each run and how many cores other processes used meanwhile."""
 import argparse
 import os
 import shutil
@@ -10,7 +10,12 @@ import tempfile
 import time
 
 from . import cli, compare
+from .cpu import Meter
 from .spec import SweepError, load
+
+
+def _cores(m):
+    return "?" if m.foreign_cores is None else f"{m.foreign_cores:.2f}"
 
 
 def main(argv=None):
@@ -29,16 +34,16 @@ def main(argv=None):
     for d in ("serial", "cluster"):
         shutil.rmtree(os.path.join(root, d), ignore_errors=True)
     quiet = lambda *x: None  # noqa: E731
-    la0 = os.getloadavg()[0]
     t = time.perf_counter()
-    _, _, wall_s = cli.run(spec, os.path.join(root, "serial"), serial=True, echo=quiet)
-    la1 = os.getloadavg()[0]
-    _, _, wall_p = cli.run(spec, os.path.join(root, "cluster"), workers=a.workers, echo=quiet)
-    la2 = os.getloadavg()[0]
+    with Meter() as ms:
+        _, _, wall_s = cli.run(spec, os.path.join(root, "serial"), serial=True, echo=quiet)
+    with Meter() as mp:
+        _, _, wall_p = cli.run(spec, os.path.join(root, "cluster"), workers=a.workers, echo=quiet)
     diffs = compare.differences(compare.load_dir(os.path.join(root, "serial")), compare.load_dir(os.path.join(root, "cluster")))
     n = len(spec.points)
     print(f"{n} points: serial {wall_s:.2f} s, LocalCluster({a.workers} processes) {wall_p:.2f} s wall "
-          f"(speed-up {wall_s / wall_p:.2f}); load average {la0:.2f} / {la1:.2f} / {la2:.2f}; "
+          f"(speed-up {wall_s / wall_p:.2f}); CPU used by this sweep {ms.own:.1f} s / {mp.own:.1f} s, "
+          f"by other processes {_cores(ms)} / {_cores(mp)} cores on average; "
           + ("bitwise equal" if not diffs else f"NOT EQUAL: {diffs[:3]}"))
     print(f"total {time.perf_counter() - t:.1f} s; results in {root}")
     if not a.out:
