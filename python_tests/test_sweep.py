@@ -304,3 +304,17 @@ def test_toml_sweep_file_and_ranges(fmu_path, tmp_path):
     assert spec.values["young"] == [1e7, 1e8, 1e9] or spec.values["young"][1] == pytest.approx(1e8)
     assert spec.values["mesh_level"] == [1, 2]
     assert [q for _, q in spec.points][:2] == [{"young": 1e7, "mesh_level": 1}, {"young": 1e7, "mesh_level": 2}]
+
+
+def test_a_discarded_step_is_recorded_as_failed_with_the_fmu_message(fmu_path, tmp_path):
+    # A density of 1e-9 kg/m3 leaves the iteration matrix singular: the first doStep is discarded
+    # (fmi2Discard) and fmpy stops early, which the sweep records as a failure.
+    path = sweep_file(str(tmp_path), fmu_path, "d.json", parameters={"density": [1e-9, 7810.0]},
+                      fixed={"mesh_level": 1}, stop_time=0.05)
+    out = str(tmp_path / "out")
+    _, ran, _ = cli.run(load(path), out, serial=True, echo=quiet)
+    assert ran == [0, 1]
+    recs = compare.load_dir(out)
+    s, msg, _ = recs[0]
+    assert s == "failed" and "(fmi2Discard)" in msg and "[logStatusDiscard] fmi2DoStep from t = 0" in msg, msg
+    assert recs[1][0] == "ok" and recs[1][2]["time"][-1] == pytest.approx(0.05)

@@ -75,7 +75,7 @@ def run(spec, out, scheduler=None, workers=2, serial=False, retry_failed=False, 
             if scheduler:
                 try:
                     client = Client(scheduler, timeout="20s")
-                except (OSError, TimeoutError) as e:
+                except (OSError, TimeoutError, ValueError) as e:
                     raise SweepError(f"--scheduler {scheduler}: cannot connect: {e}") from None
             else:
                 # One core per worker process: the FMU's own (rayon) threads are held to one too,
