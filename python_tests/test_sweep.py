@@ -205,7 +205,7 @@ def test_killed_sweep_resumes_with_only_the_missing_points(coarse_serial, dask_c
     try:
         while True:
             n = len([f for f in os.listdir(pts) if f.endswith(".json")]) if os.path.isdir(pts) else 0
-            if n >= 3:
+            if n >= 8:   # half-way
                 break
             assert p.poll() is None, "the sweep ended before it could be killed"
             assert time.time() - t0 < 120, "no points written"
@@ -214,7 +214,7 @@ def test_killed_sweep_resumes_with_only_the_missing_points(coarse_serial, dask_c
         os.killpg(p.pid, signal.SIGKILL)   # the client and its LocalCluster (one process group)
         p.wait()
     first = {int(f[1:5]) for f in os.listdir(pts) if f.endswith(".json")}
-    assert 3 <= len(first) < 16, first
+    assert 8 <= len(first) < 16, first
     r = cli_run([path, "--out", out, "--scheduler", dask_cluster[0]], timeout=300)
     assert r.returncode == 0, r.stdout + r.stderr
     assert f"{len(first)} already done, {16 - len(first)} to run" in r.stdout
