@@ -8,6 +8,7 @@ import argparse
 import hashlib
 import logging
 import os
+import signal
 import sys
 import time
 import types
@@ -81,8 +82,14 @@ def run(spec, out, scheduler=None, workers=2, serial=False, retry_failed=False, 
                 # One core per worker process: the FMU's own (rayon) threads are held to one too,
                 # unless the caller chose otherwise; the outputs do not depend on it (bitwise).
                 env = {"RAYON_NUM_THREADS": os.environ.get("RAYON_NUM_THREADS", "1")}
-                cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                       dashboard_address=None, silence_logs=logging.ERROR, env=env)
+                # Ctrl-C reaches the whole process group: the workers ignore it (SIG_IGN is inherited
+                # by the spawned processes) and are closed by this process, which handles it.
+                old = signal.signal(signal.SIGINT, signal.SIG_IGN)
+                try:
+                    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                           dashboard_address=None, silence_logs=logging.ERROR, env=env)
+                finally:
+                    signal.signal(signal.SIGINT, old)
                 client = Client(cluster)
             with client:
                 if not client.scheduler_info().get("workers"):
