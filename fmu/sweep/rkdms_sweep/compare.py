@@ -1,12 +1,10 @@
 """python -m rkdms_sweep.compare DIR_A DIR_B: are two result directories of one sweep bitwise
 equal (same points, same status, identical float64 arrays)? Exit 0 if so, 1 if not."""
+import json
+import os
 import sys
 
 import numpy as np
-
-from .store import Store  # noqa: F401
-import json
-import os
 
 
 def load_dir(d):
