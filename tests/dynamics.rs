@@ -677,6 +677,27 @@ fn mass_matrix_moments_equal_direct_quadrature_of_the_discrete_surface() {
         }
         e
     };
+    // The node-level product M x equals the 3 × 3-block product on the pattern.
+    {
+        let tab = body.basis.table(&Rule::Cells { degree: 4 }).unwrap();
+        let mm = rkdms::dynamics::mass::MassMatrix::new(&body.model, &tab, rho_h).unwrap();
+        let n = body.model.num_dofs();
+        let x: Vec<f64> = (0..n)
+            .map(|i| ((i * 37 % 101) as f64 - 50.0) / 17.0)
+            .collect();
+        let (mut y, mut yb) = (vec![1.0; n], vec![2.0; n]);
+        mm.apply(&x, &mut y);
+        mm.apply_blocks(&x, &mut yb);
+        let scale = yb.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+        let err = y
+            .iter()
+            .zip(&yb)
+            .fold(0.0f64, |a, (u, v)| a.max((u - v).abs()));
+        assert!(
+            err <= 1e-14 * scale,
+            "node vs block product: {err:e} of {scale:e}"
+        );
+    }
     let (p4, d4) = props(4);
     let (p12, d12) = props(12);
     let (_, d16) = props(16);

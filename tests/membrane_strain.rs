@@ -15,14 +15,11 @@ const VARIANTS: [MembraneStrain; 3] = [
     MembraneStrain::L2P0,
 ];
 
-fn body(map: &str, n: usize, membrane: MembraneStrain, law: &str) -> Body {
-    body_with(map, n, membrane, law, "cells-deg1")
-}
-
-/// The rules with which both patch tests must pass: `cells-deg1` and the one point per knot
-/// cell of `cells-centroid` (the membrane of the assumed strains no longer needs the table's
-/// points for its moments).
-const RULES: [&str; 2] = ["cells-deg1", "cells-centroid"];
+/// The rules with which both patch tests must pass: `cells-deg1`, the one point per knot cell of
+/// `cells-centroid`, and the three points per triangle of the projected curvature rules (the
+/// membrane of the assumed strains no longer needs the table's points for its moments; the
+/// projected second derivatives reproduce constant curvature).
+const RULES: [&str; 4] = ["cells-deg1", "cells-centroid", "proj1-deg2", "proj0-deg2"];
 
 fn body_with(map: &str, n: usize, membrane: MembraneStrain, law: &str, rule: &str) -> Body {
     let mesh: MeshSpec = serde_json::from_str(&format!(
@@ -79,9 +76,14 @@ fn max_abs(v: &[f64]) -> f64 {
 
 #[test]
 fn force_and_tangent_are_the_derivatives_of_the_energy() {
+    // Every variant with cells-deg1, and the assumed strains with the projected curvature rule.
+    let cases = VARIANTS.map(|v| (v, "cells-deg1")).into_iter().chain([
+        (MembraneStrain::Regge1, "proj1-deg2"),
+        (MembraneStrain::L2P1, "proj1-deg2"),
+    ]);
     for law in ["svk", "biot", "hencky"] {
-        for v in VARIANTS {
-            let b = body(CYL, 2, v, law);
+        for (v, rule) in cases.clone() {
+            let b = body_with(CYL, 2, v, law, rule);
             let x = deformed(&b.model.x0, 0.4);
             let f = force(&b, &x);
             let mut asm = Assembler::new(b.model.pattern().clone());
@@ -115,7 +117,7 @@ fn force_and_tangent_are_the_derivatives_of_the_energy() {
             }
             let (sf, sk) = (max_abs(&f), k.iter().fold(0.0f64, |a, x| a.max(x.abs())));
             println!(
-                "{v} {law}: |FD(E) - f| / |f| = {:.1e}, |FD(f) - K| / |K| = {:.1e}",
+                "{v} {rule} {law}: |FD(E) - f| / |f| = {:.1e}, |FD(f) - K| / |K| = {:.1e}",
                 ef / sf,
                 ek / sk
             );
@@ -132,8 +134,12 @@ fn force_and_tangent_are_the_derivatives_of_the_energy() {
 
 #[test]
 fn rigid_motions_give_zero_force() {
-    for v in VARIANTS {
-        let b = body(CYL, 3, v, "svk");
+    for (v, rule) in VARIANTS
+        .map(|v| (v, "cells-deg1"))
+        .into_iter()
+        .chain([(MembraneStrain::Regge1, "proj1-deg2")])
+    {
+        let b = body_with(CYL, 3, v, "svk", rule);
         let (c, s) = (0.6f64.cos(), 0.6f64.sin());
         let x: Vec<[f64; 3]> = b
             .model
@@ -147,6 +153,12 @@ fn rigid_motions_give_zero_force() {
                 ]
             })
             .collect();
+        // At the reference itself the moments vanish exactly (formed from x − X, no
+        // cancellation): a start state with round-off forces would not be in equilibrium.
+        assert!(
+            force(&b, &b.model.x0).iter().all(|&v| v == 0.0),
+            "{v} {rule}: nonzero force at the reference"
+        );
         let f = force(&b, &x);
         // Scale: the force of a 1 % stretch.
         let st: Vec<[f64; 3]> = b
@@ -156,7 +168,11 @@ fn rigid_motions_give_zero_force() {
             .map(|p| [1.01 * p[0], p[1], p[2]])
             .collect();
         let scale = max_abs(&force(&b, &st));
-        assert!(max_abs(&f) <= 1e-11 * scale, "{v}: {}", max_abs(&f) / scale);
+        assert!(
+            max_abs(&f) <= 1e-11 * scale,
+            "{v} {rule}: {}",
+            max_abs(&f) / scale
+        );
     }
 }
 
@@ -195,6 +211,9 @@ fn membrane_and_bending_patch_tests_pass() {
         .copied()
         .chain([MembraneStrain::Exact])
         .flat_map(|v| RULES.map(|r| (v, r)))
+        // The projected rules integrate the exact strain's membrane terms with their few points
+        // only: they are meant for the assumed membrane strains, whose moments are exact.
+        .filter(|&(v, r)| !(v == MembraneStrain::Exact && r.starts_with("proj")))
     {
         let b = body_with(PLANE, 4, v, "svk", rule);
         let inside = interior(&b);
@@ -266,7 +285,12 @@ fn free_spectrum(b: &Body) -> Vec<f64> {
     let mut f = vec![0.0; n];
     b.model.tangent(&b.model.x0, &mut asm, &mut f).unwrap();
     let k = rkdms::linalg::eigen::sparse_to_dense(asm.matrix());
-    let mass = rkdms::dynamics::mass::MassMatrix::new(&b.model, &b.model.table, 1.0).unwrap();
+    // The mass with its own exact rule (a projected rule's few points would under-integrate it).
+    let mass_table = b
+        .basis
+        .table(&rkdms::quadrature::Rule::Cells { degree: 4 })
+        .unwrap();
+    let mass = rkdms::dynamics::mass::MassMatrix::new(&b.model, &mass_table, 1.0).unwrap();
     let mut m = nalgebra::DMatrix::zeros(n, n);
     let mut e = vec![0.0; n];
     let mut y = vec![0.0; n];
@@ -307,6 +331,22 @@ fn free_patches_have_exactly_the_six_rigid_zero_energy_modes() {
                 assert!(zero > 12, "{name}, {v}, {rule}: {zero}");
             } else {
                 assert_eq!(zero, 6, "{name}, {v}, {rule}");
+                // The softest elastic mode: ~1e-5 λ_max with the exact curvature and its linear
+                // projection; the constant projection (3 constraints per triangle) leaves a
+                // near-zero bending mode on the flat plate (measured 2.2e-9 λ_max).
+                if rule == "proj0-deg2" && name == "flat plate" {
+                    assert!(
+                        ev[6] < 1e-7 * top,
+                        "{name}, {v}, {rule}: λ_7 {}",
+                        ev[6] / top
+                    );
+                } else {
+                    assert!(
+                        ev[6] > 1e-6 * top,
+                        "{name}, {v}, {rule}: λ_7 {}",
+                        ev[6] / top
+                    );
+                }
             }
         }
     }

@@ -51,13 +51,177 @@ struct ElemData {
     conds: Vec<f64>,
 }
 
+/// Evaluates the basis at a point of the current triangle into the `BasisPoint`, pushing
+/// cond(D) for RKDMS.
+type PointEval<'a> = dyn Fn(&mut BasisPoint, &Vec2, &mut Vec<f64>) -> Result<()> + 'a;
+
+/// Dimension of the polynomials of degree `order` ≤ 2 on a triangle.
+fn projection_dim(order: usize) -> usize {
+    (order + 1) * (order + 2) / 2
+}
+
+/// A basis of the polynomials of degree `order` ≤ 2 in barycentric coordinates `l`: 1; L_k;
+/// L_k² and L_k L_(k+1).
+fn projection_basis(order: usize, l: [f64; 3]) -> [f64; 6] {
+    match order {
+        0 => [1.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        1 => [l[0], l[1], l[2], 0.0, 0.0, 0.0],
+        _ => [
+            l[0] * l[0],
+            l[1] * l[1],
+            l[2] * l[2],
+            l[0] * l[1],
+            l[1] * l[2],
+            l[2] * l[0],
+        ],
+    }
+}
+
+/// The rows of element `t` for [`Rule::Projected`]: at the points of the rule, the exact values
+/// and first derivatives of every function nonzero on the triangle, and in place of the second
+/// derivatives their L² projection Π N_a,αβ onto polynomials of degree `order` (0, 1 or 2) on the triangle
+/// (parametric measure), integrated exactly with `cells-deg2` (the Hessians of quadratic
+/// splines are constant on each knot cell).
+///
+/// Why: a constant Hessian is reproduced (the bending patch test passes), and ∫ L Π N_a,αβ =
+/// ∫ L N_a,αβ for every L of the projection space, so a few points per triangle integrate the
+/// bending terms that a cell rule needs tens of points for.
+fn projected_element(
+    bp: &mut BasisPoint,
+    t: usize,
+    tri: &[Vec2; 3],
+    order: usize,
+    rule: &Rule,
+    eval: &PointEval,
+    segs: &[[Vec2; 2]],
+) -> Result<ElemData> {
+    let mut d = ElemData::default();
+    let mut exact = Vec::new();
+    points(&Rule::Cells { degree: 2 }, tri, segs, &mut exact)?;
+    let bary = |p: &Vec2| crate::geom::barycentric(p, tri).0;
+    let nk = projection_dim(order);
+    // ∫ φ_k N_a,αβ per function a (sorted by node): exact, φ_k has degree ≤ 2 and N_a,αβ is
+    // constant on each knot cell.
+    let mut rhs: Vec<(u32, [[f64; 3]; 6])> = Vec::new();
+    let mut ignored = Vec::new();
+    for q in &exact {
+        eval(bp, &q.p, &mut ignored)?;
+        let phi = projection_basis(order, bary(&q.p));
+        for (i, &a) in bp.nodes.iter().enumerate() {
+            let k = match rhs.binary_search_by_key(&a, |e| e.0) {
+                Ok(k) => k,
+                Err(k) => {
+                    rhs.insert(k, (a, [[0.0; 3]; 6]));
+                    k
+                }
+            };
+            for m in 0..nk {
+                for c in 0..3 {
+                    rhs[k].1[m][c] += q.w * phi[m] * bp.hess[i][c];
+                }
+            }
+        }
+    }
+    // Gram matrix G_kl = ∫ φ_k φ_l (polynomial of degree 2 order: one Gauss rule is exact).
+    let mut gauss = Vec::new();
+    points(
+        &Rule::Gauss {
+            degree: (2 * order).max(1),
+        },
+        tri,
+        &[],
+        &mut gauss,
+    )?;
+    let mut g = nalgebra::DMatrix::<f64>::zeros(nk, nk);
+    for q in &gauss {
+        let phi = projection_basis(order, bary(&q.p));
+        for k in 0..nk {
+            for l in 0..nk {
+                g[(k, l)] += q.w * phi[k] * phi[l];
+            }
+        }
+    }
+    let chol = g.cholesky().ok_or_else(|| {
+        crate::error::Error::Quadrature(format!(
+            "projected rule {rule}: singular projection on triangle {t}"
+        ))
+    })?;
+    // Coefficients of Π N_a,αβ in the basis φ_k: G⁻¹ rhs.
+    let coef: Vec<[[f64; 3]; 6]> = rhs
+        .iter()
+        .map(|(_, r)| {
+            let mut c = [[0.0; 3]; 6];
+            for j in 0..3 {
+                let col = chol.solve(&nalgebra::DVector::from_fn(nk, |k, _| r[k][j]));
+                for k in 0..nk {
+                    c[k][j] = col[k];
+                }
+            }
+            c
+        })
+        .collect();
+    points(rule, tri, segs, &mut d.qps)?;
+    for q in &d.qps {
+        eval(bp, &q.p, &mut d.conds)?;
+        let phi = projection_basis(order, bary(&q.p));
+        for (k, (a, _)) in rhs.iter().enumerate() {
+            let (v, g) = match bp.nodes.iter().position(|n| n == a) {
+                Some(i) => (bp.value[i], bp.grad[i]),
+                None => (0.0, [0.0; 2]),
+            };
+            let mut h = [0.0; 3];
+            for m in 0..nk {
+                for j in 0..3 {
+                    h[j] += phi[m] * coef[k][m][j];
+                }
+            }
+            d.node.push(*a);
+            d.value.push(v);
+            d.grad.push(g);
+            d.hess.push(h);
+        }
+        if let Some(a) = bp
+            .nodes
+            .iter()
+            .find(|&&a| rhs.binary_search_by_key(&a, |e| e.0).is_err())
+        {
+            return Err(crate::error::Error::Quadrature(format!(
+                "projected rule {rule}: function {a} is nonzero at ({}, {}) in triangle {t} but \
+                 not on any of its knot cells",
+                q.p.x, q.p.y
+            )));
+        }
+        d.fn_end.push(d.node.len() as u32);
+    }
+    d.nodes = rhs.iter().map(|e| e.0).collect();
+    Ok(d)
+}
+
 impl BasisTable {
     /// Evaluates `basis` at the points of `rule` on every element (in parallel).
     /// `rk` is the same basis when it is RKDMS, to record cond(D).
     pub fn build(basis: &dyn Basis, rk: Option<&Rk>, rule: &Rule) -> Result<BasisTable> {
         let mesh = basis.mesh();
+        let eval = |bp: &mut BasisPoint, t: usize, p: &Vec2, conds: &mut Vec<f64>| -> Result<()> {
+            match rk {
+                Some(rk) => conds.push(rk.eval_with_cond(t, p, bp)?),
+                None => basis.eval(t, p, bp)?,
+            }
+            Ok(())
+        };
         let element = |bp: &mut BasisPoint, t: usize| -> Result<ElemData> {
             let tri = mesh.triangle_points(t);
+            if let Some(order) = rule.hessian_projection() {
+                return projected_element(
+                    bp,
+                    t,
+                    &tri,
+                    order,
+                    rule,
+                    &|bp, p, c| eval(bp, t, p, c),
+                    &basis.break_segments(t),
+                );
+            }
             let segs = if rule.uses_cells() {
                 basis.break_segments(t)
             } else {
@@ -66,10 +230,7 @@ impl BasisTable {
             let mut d = ElemData::default();
             points(rule, &tri, &segs, &mut d.qps)?;
             for q in &d.qps {
-                match rk {
-                    Some(rk) => d.conds.push(rk.eval_with_cond(t, &q.p, bp)?),
-                    None => basis.eval(t, &q.p, bp)?,
-                }
+                eval(bp, t, &q.p, &mut d.conds)?;
                 d.node.extend_from_slice(&bp.nodes);
                 d.value.extend_from_slice(&bp.value);
                 d.grad.extend_from_slice(&bp.grad);
@@ -230,5 +391,102 @@ mod tests {
             assert_eq!(tab.elem_nodes[t], nodes);
         }
         assert!(tab.bytes() > tab.node.len() * 54);
+    }
+
+    /// The projected second derivatives of `proj0-deg2`, `proj1-deg2` and `proj2-deg4`: values
+    /// and gradients are the basis' own at the points; a quadratic polynomial (reproduced by the
+    /// splines) has its constant Hessian back; and ∫ φ Π N_a,αβ = ∫ φ N_a,αβ for every φ of the
+    /// projection space, integrated with the table's own points (exact for the polynomial
+    /// product) against the exact cell rule.
+    #[test]
+    fn projected_hessians_reproduce_constants_and_keep_the_moments() {
+        let mesh = rectangle(3, 2, 0.0, 0.0, 1.0, 0.7, Diagonal::Slash).unwrap();
+        let dms = Dms::new(mesh, &KnotParams::default()).unwrap();
+        let exact = BasisTable::build(&dms, None, &Rule::Cells { degree: 2 }).unwrap();
+        let poly = |p: &Vec2| {
+            (
+                0.3 + p.x - 0.5 * p.y + 1.5 * p.x * p.x - 0.8 * p.x * p.y + 0.6 * p.y * p.y,
+                [1.0 + 3.0 * p.x - 0.8 * p.y, -0.5 - 0.8 * p.x + 1.2 * p.y],
+                [3.0, -0.8, 1.2],
+            )
+        };
+        let c = dms.quasi_interpolate(&poly);
+        let mut bp = BasisPoint::default();
+        for (order, degree) in [(0, 2), (1, 2), (2, 4)] {
+            let rule = Rule::Projected { order, degree };
+            let tab = BasisTable::build(&dms, None, &rule).unwrap();
+            assert_eq!(tab.elem_nodes, exact.elem_nodes);
+            for t in 0..tab.num_elements() {
+                let tri = dms.mesh().triangle_points(t);
+                // The moments ∫ L_k Π N_a,αβ with the table's own 3 points against the exact
+                // ∫ L_k N_a,αβ (cells-deg2).
+                let mut m_proj = vec![[[0.0; 3]; 6]; tab.elem_nodes[t].len()];
+                let mut m_exact = m_proj.clone();
+                for (tb, m) in [(&tab, &mut m_proj), (&exact, &mut m_exact)] {
+                    for q in tb.points_of(t) {
+                        let l = crate::geom::barycentric(&tb.qp_pos[q], &tri).0;
+                        let l = projection_basis(order, l);
+                        for i in tb.functions_at(q) {
+                            let a = tb.local[i] as usize;
+                            for (k, lk) in l.iter().enumerate() {
+                                for j in 0..3 {
+                                    m[a][k][j] += tb.qp_w[q] * lk * tb.hess[i][j];
+                                }
+                            }
+                        }
+                    }
+                }
+                let scale = m_exact
+                    .iter()
+                    .flatten()
+                    .flatten()
+                    .fold(0.0f64, |a, v| a.max(v.abs()));
+                for (p, e) in m_proj
+                    .iter()
+                    .flatten()
+                    .flatten()
+                    .zip(m_exact.iter().flatten().flatten())
+                {
+                    assert!((p - e).abs() <= 1e-12 * scale, "{rule} t {t}: {p} vs {e}");
+                }
+                for q in tab.points_of(t) {
+                    dms.eval(t, &tab.qp_pos[q], &mut bp).unwrap();
+                    let mut h = [0.0; 3];
+                    for i in tab.functions_at(q) {
+                        let a = tab.node[i];
+                        match bp.nodes.iter().position(|&n| n == a) {
+                            Some(k) => {
+                                assert_eq!(tab.value[i], bp.value[k]);
+                                assert_eq!(tab.grad[i], bp.grad[k]);
+                            }
+                            None => assert!(tab.value[i] == 0.0 && tab.grad[i] == [0.0; 2]),
+                        }
+                        for j in 0..3 {
+                            h[j] += c[a as usize] * tab.hess[i][j];
+                        }
+                    }
+                    let want = poly(&tab.qp_pos[q]).2;
+                    for j in 0..3 {
+                        assert!((h[j] - want[j]).abs() < 1e-11, "{rule}: {h:?} vs {want:?}");
+                    }
+                }
+            }
+        }
+        assert_eq!(
+            "proj1-deg2".parse::<Rule>().unwrap(),
+            Rule::Projected {
+                order: 1,
+                degree: 2
+            }
+        );
+        assert_eq!(
+            Rule::Projected {
+                order: 0,
+                degree: 3
+            }
+            .to_string(),
+            "proj0-deg3"
+        );
+        assert!("proj3-deg2".parse::<Rule>().is_err());
     }
 }

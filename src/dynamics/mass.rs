@@ -17,6 +17,11 @@ pub struct MassMatrix {
     pub asm: Assembler,
     /// Mass per unit reference area ρh (kg/m²).
     pub areal_density: f64,
+    /// The scalar node matrix m_ab row by row (`node_ptr`, `node_col`, `node_val`): M x costs a
+    /// ninth of the 3 × 3-block product on the pattern, whose blocks are m_ab I₃.
+    node_ptr: Vec<usize>,
+    node_col: Vec<u32>,
+    node_val: Vec<f64>,
 }
 
 /// Reference area element |X,ξ × X,η| at point `q` of `tab` for reference control points `x0`.
@@ -82,11 +87,44 @@ impl MassMatrix {
                 }
             }
         }
-        Ok(MassMatrix { asm, areal_density })
+        let (mut node_ptr, mut node_col, mut node_val) = (vec![0], Vec::new(), Vec::new());
+        let vals = asm.values();
+        for a in 0..pattern.num_nodes() {
+            for &b in pattern.node_adjacency(a) {
+                let p = pattern
+                    .position(3 * a, 3 * b as usize)
+                    .expect("adjacent nodes are in the pattern");
+                node_col.push(b);
+                node_val.push(vals[p]);
+            }
+            node_ptr.push(node_col.len());
+        }
+        Ok(MassMatrix {
+            asm,
+            areal_density,
+            node_ptr,
+            node_col,
+            node_val,
+        })
     }
 
     /// `y = M x`.
     pub fn apply(&self, x: &[f64], y: &mut [f64]) {
+        for a in 0..self.node_ptr.len() - 1 {
+            let mut acc = [0.0; 3];
+            for k in self.node_ptr[a]..self.node_ptr[a + 1] {
+                let (b, m) = (self.node_col[k] as usize, self.node_val[k]);
+                for c in 0..3 {
+                    acc[c] += m * x[3 * b + c];
+                }
+            }
+            y[3 * a..3 * a + 3].copy_from_slice(&acc);
+        }
+    }
+
+    /// `y = M x` with the 3 × 3-block product on the pattern (for tests of [`Self::apply`]).
+    #[doc(hidden)]
+    pub fn apply_blocks(&self, x: &[f64], y: &mut [f64]) {
         sparse_matvec(self.asm.matrix(), x, y);
     }
 

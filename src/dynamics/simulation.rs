@@ -163,7 +163,9 @@ impl Simulation {
             let rule: Rule = match &bs.mass_quadrature {
                 Some(s) => s.parse()?,
                 None => match bs.basis.rule()? {
-                    Rule::Cells { .. } | Rule::CellCentroids => Rule::Cells { degree: 4 },
+                    Rule::Cells { .. } | Rule::CellCentroids | Rule::Projected { .. } => {
+                        Rule::Cells { degree: 4 }
+                    }
                     r => r,
                 },
             };

@@ -98,6 +98,12 @@ pub enum Rule {
     /// functions linear on every cell (so for the derivatives of quadratic splines that the
     /// patch tests integrate), with about a third of the points of `cells-deg1`.
     CellCentroids,
+    /// The points of `gauss-deg<degree>` on the triangle, for a table whose second derivatives
+    /// are replaced by their L² projection onto polynomials of degree `order` (0, 1 or 2) on the
+    /// triangle, integrated exactly cell by cell (an assumed curvature; see
+    /// `basis::table::BasisTable::build`). Values and first derivatives stay exact at the points.
+    /// Name `proj<order>-deg<degree>`.
+    Projected { order: usize, degree: usize },
 }
 
 impl Default for Rule {
@@ -112,10 +118,26 @@ impl Rule {
         matches!(self, Rule::Cells { .. } | Rule::CellCentroids)
     }
 
+    /// The order of the projected second derivatives ([`Rule::Projected`]), if any.
+    pub fn hessian_projection(&self) -> Option<usize> {
+        match *self {
+            Rule::Projected { order, .. } => Some(order),
+            _ => None,
+        }
+    }
+
     /// Error unless the parameters are supported (`degree <= MAX_DEGREE`, `1 <= m <= MAX_SUBDIVISION`).
     pub fn validate(&self) -> Result<()> {
         match *self {
             Rule::Paper | Rule::CellCentroids => Ok(()),
+            Rule::Projected { order, degree } => {
+                if order > 2 {
+                    return Err(Error::Quadrature(format!(
+                        "projected rule of order {order}; supported: 0 (constant), 1 (linear) or 2 (quadratic)"
+                    )));
+                }
+                rules::check_degree(degree)
+            }
             Rule::Composite { m, degree } => {
                 if m == 0 || m > MAX_SUBDIVISION {
                     return Err(Error::Quadrature(format!(
@@ -134,7 +156,9 @@ impl Rule {
         Ok(match *self {
             Rule::Paper => Some(27),
             Rule::Composite { m, degree } => Some(m * m * reference_rule(degree)?.len()),
-            Rule::Gauss { degree } => Some(reference_rule(degree)?.len()),
+            Rule::Gauss { degree } | Rule::Projected { degree, .. } => {
+                Some(reference_rule(degree)?.len())
+            }
             Rule::Cells { .. } | Rule::CellCentroids => None,
         })
     }
@@ -148,6 +172,7 @@ impl fmt::Display for Rule {
             Rule::Gauss { degree } => write!(f, "gauss-deg{degree}"),
             Rule::Cells { degree } => write!(f, "cells-deg{degree}"),
             Rule::CellCentroids => write!(f, "cells-centroid"),
+            Rule::Projected { order, degree } => write!(f, "proj{order}-deg{degree}"),
         }
     }
 }
@@ -159,7 +184,7 @@ impl FromStr for Rule {
     fn from_str(s: &str) -> Result<Self> {
         let bad = |why: &str| {
             Error::Quadrature(format!(
-                "invalid quadrature rule '{s}' ({why}); expected paper, sub<m>-deg<d>, gauss-deg<d>, cells-deg<d> or cells-centroid"
+                "invalid quadrature rule '{s}' ({why}); expected paper, sub<m>-deg<d>, gauss-deg<d>, cells-deg<d>, cells-centroid or proj<k>-deg<d>"
             ))
         };
         let num = |t: &str| -> Result<usize> {
@@ -175,6 +200,14 @@ impl FromStr for Rule {
             Rule::CellCentroids
         } else if let Some(rest) = s.strip_prefix("gauss-deg") {
             Rule::Gauss { degree: num(rest)? }
+        } else if let Some(rest) = s.strip_prefix("proj") {
+            let (k, deg) = rest
+                .split_once("-deg")
+                .ok_or_else(|| bad("missing '-deg<d>'"))?;
+            Rule::Projected {
+                order: num(k)?,
+                degree: num(deg)?,
+            }
         } else if let Some(rest) = s.strip_prefix("cells-deg") {
             Rule::Cells { degree: num(rest)? }
         } else if let Some(rest) = s.strip_prefix("sub") {
@@ -226,7 +259,9 @@ pub fn points(
                 push_mapped(r, &sub, out);
             }
         }
-        Rule::Gauss { degree } => push_mapped(reference_rule(degree)?, tri, out),
+        Rule::Gauss { degree } | Rule::Projected { degree, .. } => {
+            push_mapped(reference_rule(degree)?, tri, out)
+        }
         Rule::Cells { degree } => {
             let r = reference_rule(degree)?;
             let min_area2 = 1e-15 * area2.abs();

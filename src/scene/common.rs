@@ -404,7 +404,7 @@ pub fn build_body_staged(
         ControlPoints::QuasiInterpolant => geometry::control_points_qi(built.basis(), &*surface),
         ControlPoints::L2 => {
             let fit_rule = match built {
-                Built::Rk(_) => rule,
+                Built::Rk(_) if rule.hessian_projection().is_none() => rule,
                 _ => Rule::Cells { degree: 4 },
             };
             if fit_rule == rule {

@@ -129,8 +129,10 @@ pub struct AssumedMembrane {
     /// Packed upper triangles of M^r, r = 0..nm, of element t from `mom_off[t]`.
     mom_off: Vec<usize>,
     mom: Vec<f64>,
-    /// ½ X̃ᵀ M^r X̃: the moments of the reference, subtracted with the same arithmetic.
-    m0: Vec<[f64; NM]>,
+    /// X̃ = X − X_first of element t's functions, `xref[xref_off[t]..xref_off[t + 1]]` (the
+    /// reference, so that the moments are formed from ũ = x̃ − X̃ without cancellation).
+    xref_off: Vec<usize>,
+    xref: Vec<f64>,
     /// Edge points used to integrate the edge moments (for reports).
     edge_points: usize,
     /// Elements whose interior moments were integrated with the exact cell rule (the others
@@ -247,7 +249,7 @@ struct ElemBuild {
     ginv: [f64; NM * NM],
     bary: [[f64; 3]; 3],
     mom: Vec<f64>,
-    m0: [f64; NM],
+    xref: Vec<f64>,
     edge_points: usize,
     exact: bool,
 }
@@ -275,16 +277,13 @@ fn add_outer(
     }
 }
 
-/// The reference moments ½ X̃ᵀ M^r X̃ of a built element.
-fn finish(mut eb: ElemBuild, nodes: &[u32], x0: &[[f64; 3]], nm: usize) -> ElemBuild {
-    let n = nodes.len();
+/// The reference X̃ = X − X_first of a built element.
+fn finish(mut eb: ElemBuild, nodes: &[u32], x0: &[[f64; 3]]) -> ElemBuild {
     let o = x0[nodes[0] as usize];
-    let xt: Vec<f64> = nodes
+    eb.xref = nodes
         .iter()
         .flat_map(|&a| (0..3).map(move |c| x0[a as usize][c] - o[c]))
         .collect();
-    let mut jac = vec![0.0; nm * 3 * n];
-    quadratic_moments(&eb.mom, n, nm, &xt, &mut jac, &mut eb.m0);
     eb
 }
 
@@ -336,7 +335,7 @@ impl AssumedMembrane {
                         ginv,
                         bary: barycentric_map(&tri)?,
                         mom: vec![0.0; nm * n * (n + 1) / 2],
-                        m0: [0.0; NM],
+                        xref: Vec::new(),
                         edge_points: 0,
                         exact: false,
                     };
@@ -422,7 +421,7 @@ impl AssumedMembrane {
                         }
                     }
                     if variant != MembraneStrain::Regge1 {
-                        return Ok(finish(eb, nodes, x0, nm));
+                        return Ok(finish(eb, nodes, x0));
                     }
                     // Edge moments ∫_e ε_tt λ ds, split where knot lines cross the edge.
                     let segs = basis.break_segments(t);
@@ -451,7 +450,7 @@ impl AssumedMembrane {
                             }
                         }
                     }
-                    Ok(finish(eb, nodes, x0, nm))
+                    Ok(finish(eb, nodes, x0))
                 },
             )
             .collect();
@@ -462,7 +461,8 @@ impl AssumedMembrane {
             bary: Vec::with_capacity(elems.len()),
             mom_off: Vec::with_capacity(elems.len() + 1),
             mom: Vec::new(),
-            m0: Vec::with_capacity(elems.len()),
+            xref_off: vec![0],
+            xref: Vec::new(),
             edge_points: 0,
             exact_moments: 0,
             linear: None,
@@ -473,7 +473,8 @@ impl AssumedMembrane {
             am.ginv.push(e.ginv);
             am.bary.push(e.bary);
             am.mom.extend_from_slice(&e.mom);
-            am.m0.push(e.m0);
+            am.xref.extend_from_slice(&e.xref);
+            am.xref_off.push(am.xref.len());
             am.mom_off.push(am.mom.len());
             am.edge_points += e.edge_points;
             am.exact_moments += e.exact as usize;
@@ -559,7 +560,7 @@ impl AssumedMembrane {
         let mom = &self.mom[self.mom_off[t]..self.mom_off[t + 1]];
         let gi = &self.ginv[t];
         // scratch: x̃ (ndof), J = M x̃ (nm × ndof).
-        scratch.resize(ndof + nm * ndof, 0.0);
+        scratch.resize(ndof + (nm * ndof).max(np), 0.0);
         let (xt, jac) = scratch.split_at_mut(ndof);
         let o = x[nodes[0] as usize];
         for (a, &node) in nodes.iter().enumerate() {
@@ -567,18 +568,22 @@ impl AssumedMembrane {
                 xt[3 * a + c] = x[node as usize][c] - o[c];
             }
         }
-        // Moments m_r = ½ x̃ᵀ M^r x̃ − ½ X̃ᵀ M^r X̃, with J_r = M^r x̃ on the way.
+        // Moments m_r = ½ x̃ᵀ M^r x̃ − ½ X̃ᵀ M^r X̃, formed from ũ = x̃ − X̃ (exactly zero at the
+        // reference, no cancellation at small loads). J_r = M^r x̃ only when the tangent needs
+        // it: the force alone is (Σ_r μ_r M^r) x̃, cheaper than Jᵀ μ.
         let mut m = [0.0; NM];
-        quadratic_moments(mom, n, nm, xt, jac, &mut m);
-        for (mr, m0) in m.iter_mut().zip(&self.m0[t]) {
-            *mr -= m0;
+        let want_k = ke.is_some();
+        let xr = &self.xref[self.xref_off[t]..self.xref_off[t + 1]];
+        gram_moments(mom, n, nm, xt, xr, &mut jac[..np], &mut m);
+        if want_k {
+            let mut unused = [0.0; NM];
+            quadratic_moments(mom, n, nm, xt, jac, &mut unused);
         }
         // Coefficients c = G⁻¹ m.
         let mut coef = [0.0; NM];
         for r in 0..nm {
             coef[r] = (0..nm).map(|s| gi[r * nm + s] * m[s]).sum();
         }
-        let want_k = ke.is_some();
         // D (nm × nm): ½ mᵀ D m is the energy for St. Venant-Kirchhoff; otherwise the Hessian
         // of the energy in m at this state.
         let mut d = [0.0; NM * NM];
@@ -632,6 +637,21 @@ impl AssumedMembrane {
                 d = g_congruence(gi, &dc, nm);
             }
         }
+        let Some(ke) = ke else {
+            if let Some(fe) = fe {
+                // f = M̄ x̃ with M̄ = Σ_r μ_r M^r (packed, in the scratch behind x̃).
+                let mbar = &mut jac[..np];
+                mbar.iter_mut().for_each(|v| *v = 0.0);
+                for r in 0..nm {
+                    let mr = &mom[r * np..(r + 1) * np];
+                    for (v, w) in mbar.iter_mut().zip(mr) {
+                        *v += mu[r] * w;
+                    }
+                }
+                packed_symmetric_matvec(mbar, n, xt, fe);
+            }
+            return energy;
+        };
         if let Some(fe) = fe {
             for r in 0..nm {
                 let jr = &jac[r * ndof..(r + 1) * ndof];
@@ -640,9 +660,6 @@ impl AssumedMembrane {
                 }
             }
         }
-        let Some(ke) = ke else {
-            return energy;
-        };
         // Geometric part Σ_r μ_r M^r ⊗ I₃.
         let mut idx = 0;
         for a in 0..n {
@@ -693,6 +710,64 @@ impl AssumedMembrane {
     /// Number of edge points per element (mean), for reports.
     pub fn edge_points_per_element(&self) -> f64 {
         self.edge_points as f64 / self.ginv.len().max(1) as f64
+    }
+}
+
+/// m_r = ½ (x̃ᵀ M^r x̃ − X̃ᵀ M^r X̃) for packed M^r from the change of the Gram matrix,
+/// x̃_a·x̃_b − X̃_a·X̃_b = ũ_a·X̃_b + X̃_a·ũ_b + ũ_a·ũ_b with ũ = x̃ − X̃ (`gram`, packed,
+/// overwritten; off-diagonal entries doubled so that each moment is one dot product).
+fn gram_moments(
+    mom: &[f64],
+    n: usize,
+    nm: usize,
+    xt: &[f64],
+    xr: &[f64],
+    gram: &mut [f64],
+    m: &mut [f64; NM],
+) {
+    let np = n * (n + 1) / 2;
+    let mut idx = 0;
+    for a in 0..n {
+        let (xa, ra) = (&xt[3 * a..3 * a + 3], &xr[3 * a..3 * a + 3]);
+        let ua = [xa[0] - ra[0], xa[1] - ra[1], xa[2] - ra[2]];
+        for b in a..n {
+            let (xb, rb) = (&xt[3 * b..3 * b + 3], &xr[3 * b..3 * b + 3]);
+            let ub = [xb[0] - rb[0], xb[1] - rb[1], xb[2] - rb[2]];
+            let mut g = 0.0;
+            for c in 0..3 {
+                g += ua[c] * rb[c] + ra[c] * ub[c] + ua[c] * ub[c];
+            }
+            gram[idx] = if a == b { g } else { 2.0 * g };
+            idx += 1;
+        }
+    }
+    for r in 0..nm {
+        let mr = &mom[r * np..(r + 1) * np];
+        m[r] = 0.5 * mr.iter().zip(&gram[..np]).map(|(w, g)| w * g).sum::<f64>();
+    }
+}
+
+/// out += S x for a symmetric S of n × n blocks s_ab I₃ stored packed (upper, row by row).
+fn packed_symmetric_matvec(s: &[f64], n: usize, x: &[f64], out: &mut [f64]) {
+    let mut idx = 0;
+    for a in 0..n {
+        let mut acc = [0.0; 3];
+        let d = s[idx];
+        idx += 1;
+        for c in 0..3 {
+            acc[c] += d * x[3 * a + c];
+        }
+        for b in a + 1..n {
+            let v = s[idx];
+            idx += 1;
+            for c in 0..3 {
+                acc[c] += v * x[3 * b + c];
+                out[3 * b + c] += v * x[3 * a + c];
+            }
+        }
+        for c in 0..3 {
+            out[3 * a + c] += acc[c];
+        }
     }
 }
 
