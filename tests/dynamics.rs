@@ -401,6 +401,7 @@ fn adaptive_advance_hits_the_end_time() {
             atol: 0.1 * rtol,
             rtol,
             h_min: 1e-9,
+            estimate: Default::default(),
         });
         s.integrator.newton.rtol = 1e-10;
         s.integrator.newton.atol = 1e-12;
@@ -724,7 +725,7 @@ fn max_abs_diff(a: &[f64], b: &[f64]) -> f64 {
 
 /// The discrete-gradient scheme keeps T + U + V to the Newton tolerance where generalized-α
 /// (ρ∞ = 1, the same 2 ms steps) drifts, follows the same trajectory to the time error of the
-/// step, and keeps the joints; adaptive steps are refused with it.
+/// step, and keeps the joints.
 #[test]
 fn energy_conserving_scheme_keeps_the_energy() {
     use rkdms::integrator::Scheme;
@@ -749,18 +750,6 @@ fn energy_conserving_scheme_keeps_the_energy() {
     assert!(d_em < 3e-6, "{d_em}");
     assert!(d_em < 0.05 * d_ga, "{d_em} vs {d_ga}");
     assert!(e_em < 2.0 * e_ga.max(1e-5), "{e_em} vs {e_ga}");
-    let mut bad = small();
-    bad.integrator.scheme = Scheme::EnergyConserving;
-    bad.integrator.adaptive = Some(rkdms::integrator::Adaptive {
-        atol: 1e-6,
-        rtol: 1e-4,
-        h_min: 1e-6,
-    });
-    let e = bad.validate().unwrap_err().to_string();
-    assert!(
-        e.contains("adaptive") && e.contains("generalized_alpha"),
-        "{e}"
-    );
 }
 
 /// The state-scaled Newton test with the constant-acceleration predictor (the defaults) takes
@@ -827,4 +816,78 @@ fn the_default_scene_uses_the_chosen_integrator_setting() {
             assert_eq!((it.rho_inf, it.step), (c.case.rho_inf, c.case.step));
         }
     }
+}
+
+/// Adaptive energy-conserving steps with the error measured on the observed points (centres of
+/// mass, joints, D; issue 13 item 3): the observed centres are the bodies' centroids, the
+/// energy stays conserved, the joints hold, the tolerance controls the error against a fine
+/// fixed-step run, and at the loose tolerance fewer residuals are evaluated than with fixed
+/// steps of the same accuracy.
+#[test]
+fn adaptive_energy_steps_on_observed_points() {
+    use rkdms::integrator::{Adaptive, DynamicSystem, ErrorEstimate, Observation, Scheme};
+    let t_end: f64 = 0.4;
+    let sim = Simulation::from_scene(&small(), Path::new(".")).unwrap();
+    let q0 = sim.mb.initial_positions();
+    let mut y = Vec::new();
+    assert!(sim.mb.observe(Observation::Centers, &q0, &mut y));
+    assert_eq!(y.len(), 6);
+    for (k, b) in sim.mb.bodies.iter().enumerate() {
+        let c = b.mass.properties(&b.body.model.x0).centroid;
+        for i in 0..3 {
+            assert!((y[3 * k + i] - c[i]).abs() < 1e-12, "{y:?} {c:?}");
+        }
+    }
+    assert!(sim.mb.observe(Observation::Points, &q0, &mut y));
+    assert_eq!(y.len(), 6 + 3 * 3 + 3);
+    let adaptive = |tol: f64| {
+        let mut s = small();
+        s.integrator.scheme = Scheme::EnergyConserving;
+        s.integrator.step = 0.004;
+        s.integrator.adaptive = Some(Adaptive {
+            atol: tol,
+            rtol: tol,
+            h_min: 5e-5,
+            estimate: ErrorEstimate::Points,
+        });
+        s
+    };
+    let mut fixed = small();
+    fixed.integrator.scheme = Scheme::EnergyConserving;
+    let mut fine = fixed.clone();
+    fine.integrator.step = 2.5e-4;
+    // As energy_run, also counting the model's residual evaluations.
+    let residual_run = |s: &DynamicScene| {
+        let mut sim = Simulation::from_scene(s, Path::new(".")).unwrap();
+        let mgr = sim.mb.total_mass() * s.gravity * 0.5;
+        let e0 = sim.outputs().total;
+        let r0 = sim.mb.times.residuals;
+        let (mut drift, mut z, mut viol) = (0.0f64, Vec::new(), 0.0f64);
+        for i in 0..(t_end / 0.01).round() as usize {
+            sim.advance((i + 1) as f64 * 0.01 - sim.time()).unwrap();
+            let o = sim.outputs();
+            drift = drift.max((o.total - e0).abs() / mgr);
+            viol = viol.max(o.constraint_violation);
+            z.push(o.pos_d[2]);
+        }
+        (drift, z, viol, sim.mb.times.residuals - r0)
+    };
+    let (_, z_ref, _, _) = residual_run(&fine);
+    let (_, z_fix, _, n_fix) = residual_run(&fixed);
+    let (d_lo, z_lo, v_lo, n_lo) = residual_run(&adaptive(1e-5));
+    let (d_hi, z_hi, v_hi, n_hi) = residual_run(&adaptive(1e-7));
+    let (e_fix, e_lo, e_hi) = (
+        max_abs_diff(&z_fix, &z_ref),
+        max_abs_diff(&z_lo, &z_ref),
+        max_abs_diff(&z_hi, &z_ref),
+    );
+    println!(
+        "fixed 2 ms: {n_fix} residuals, {e_fix:.2e} m; adaptive tol 1e-5: {n_lo} residuals, \
+         {e_lo:.2e} m, drift {d_lo:.1e}; tol 1e-7: {n_hi} residuals, {e_hi:.2e} m, drift {d_hi:.1e}"
+    );
+    assert!(v_lo.max(v_hi) <= 1e-10);
+    assert!(d_lo.max(d_hi) < 3e-5, "{d_lo} {d_hi}");
+    assert!(e_hi < e_lo, "{e_hi} vs {e_lo}");
+    assert!(n_hi > n_lo, "{n_hi} vs {n_lo}");
+    assert!(n_lo < n_fix, "{n_lo} vs {n_fix}");
 }

@@ -440,6 +440,7 @@ fn adaptive_steps_follow_the_tolerance() {
             atol: rtol,
             rtol,
             h_min: 1e-9,
+            estimate: Default::default(),
         };
         let mut s = ga
             .initialize(

@@ -18,7 +18,7 @@ use super::joints::{BodyPoint, ConstraintRows, Joint};
 use super::mass::MassMatrix;
 use crate::basis::table::BasisTable;
 use crate::error::{Error, Result};
-use crate::integrator::{DynamicSystem, MatrixCoefficients};
+use crate::integrator::{DynamicSystem, MatrixCoefficients, Observation};
 use crate::linalg::{Assembler, SpdSolver};
 use crate::scene::common::Body;
 use crate::shell::model::ShellModel;
@@ -494,6 +494,41 @@ impl DynamicSystem for Multibody {
     }
     fn kinetic_energy(&self, v: &[f64]) -> Option<f64> {
         Some(self.kinetic(v))
+    }
+    /// Centres of mass (Σ_ab M_ab q_b / m per body, linear in q), then for `Points` the first
+    /// point of each joint and the loaded points (D in the pendulum).
+    fn observe(&self, which: Observation, q: &[f64], out: &mut Vec<f64>) -> bool {
+        out.clear();
+        for b in &self.bodies {
+            let nd = b.num_dofs();
+            let ones = vec![1.0; nd];
+            let mut w = vec![0.0; nd];
+            b.mass.apply(&ones, &mut w);
+            let qb = &q[b.range()];
+            let mut c = [0.0; 3];
+            let mut m = 0.0;
+            for (a, x) in qb.chunks_exact(3).enumerate() {
+                let wa = w[3 * a];
+                m += wa;
+                for k in 0..3 {
+                    c[k] += wa * x[k];
+                }
+            }
+            out.extend(c.iter().map(|x| x / m));
+        }
+        if which == Observation::Points {
+            for j in &self.joints {
+                let p = match j {
+                    Joint::Ground { point, .. } => point,
+                    Joint::Bodies { a, .. } => a,
+                };
+                out.extend(self.point_position(p, q));
+            }
+            for (p, _) in &self.point_loads {
+                out.extend(self.point_position(p, q));
+            }
+        }
+        true
     }
     fn constraint(&mut self, t: f64, q: &[f64], phi: &mut [f64]) -> Result<()> {
         self.apply_motion_at(t, true);

@@ -252,14 +252,39 @@ impl StepStats {
     }
 }
 
-/// Step-size control from the local error estimate `e = h² (β − 1/6) (q''_{n+1} − q''_n)`
-/// (the leading Newmark-family truncation term), WRMS with weights `atol + rtol |q|`.
+/// Step-size control from a local error estimate, `e = k (q''_{n+1} − q''_n)` with
+/// `k = h² |β − 1/6|` (generalized-α: the leading Newmark-family truncation term) or `k = h²/12`
+/// (energy-conserving: the trapezoidal rule's h³ q'''/12 with q''' ≈ Δa/h, a the mean
+/// acceleration of a step), measured on [`Adaptive::estimate`] with weights `atol + rtol |y|`.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Adaptive {
     pub atol: f64,
     pub rtol: f64,
     pub h_min: f64,
+    /// What the error is measured on.
+    #[serde(default)]
+    pub estimate: ErrorEstimate,
+}
+
+/// The quantities the local error estimate of [`Adaptive`] is measured on.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum ErrorEstimate {
+    /// Every DOF, WRMS (the first controller). On the shells its estimate follows the
+    /// step-to-step oscillation of the accelerations of the elastic modes.
+    #[default]
+    Dofs,
+    /// The model's observed points ([`super::DynamicSystem::observe`]; for the multibody shells
+    /// each body's centre of mass, the joint points and the loaded points), max over the points
+    /// of |e_p| / (atol + rtol |y_p|). The rigid-body-like motion the outputs are made of;
+    /// falls back to [`ErrorEstimate::Dofs`] if the model observes nothing. With it the
+    /// controller keeps the step of an accepted attempt unless it may grow by at least
+    /// [`ADAPTIVE_GROWTH_MIN`] (so a reused iteration matrix stays valid), and does not grow
+    /// after a Newton failure in the same step.
+    Points,
+    /// As [`ErrorEstimate::Points`] with the bodies' centres of mass only.
+    Centers,
 }
 
 impl Adaptive {
@@ -278,6 +303,11 @@ impl Adaptive {
         Ok(())
     }
 }
+
+/// Smallest growth of an accepted step under [`ErrorEstimate::Points`] / `Centers`; below it
+/// the step is kept (measured on the pendulum: with 1.2 and shrinking accepted steps, 150
+/// factorizations in 0.6 s against 40 at fixed steps).
+pub const ADAPTIVE_GROWTH_MIN: f64 = 1.5;
 
 /// How many times the measured round-off response of the multipliers a Δλ may be and still
 /// count as converged (see [`GenAlpha::multiplier_resolution`]).
@@ -312,6 +342,104 @@ fn state_scale(scale: ToleranceScale, s0: &State, pred: &State) -> (Option<f64>,
                 Some(if l > 0.0 { l } else { max_abs(&pred.lambda) }),
             )
         }
+    }
+}
+
+/// What the Newton loop does after a correction.
+enum Decision {
+    Converged,
+    /// Stop this attempt (the message says why).
+    Failed(String),
+    /// Iterate again; the message is the failure text should the iterations run out.
+    Continue(String),
+}
+
+/// The Newton bookkeeping both schemes share: whether the iteration matrix is fresh, whether a
+/// stale one was used, whether it must be refreshed, and the last correction norm.
+struct NewtonTrack {
+    fresh: bool,
+    stale_used: bool,
+    force_refresh: bool,
+    err_prev: f64,
+}
+
+impl NewtonTrack {
+    /// `force_refresh`: form the matrix at the first iteration (the retry of a failed attempt).
+    fn new(force_refresh: bool) -> NewtonTrack {
+        NewtonTrack {
+            fresh: false,
+            stale_used: false,
+            force_refresh,
+            err_prev: f64::INFINITY,
+        }
+    }
+
+    /// Whether to form and factorise the iteration matrix at this iteration. Under reuse, a
+    /// matrix formed for another step size is refreshed when its stiffness coefficient c_k
+    /// differs by more than `refresh_rate` relative (the contraction of modified Newton on the
+    /// stiff modes is about |1 − c_k/c_k,old|); fixed steps never trigger this.
+    fn needs_factorization(
+        &self,
+        policy: JacobianPolicy,
+        lin: Option<&Linearization>,
+        coef: MatrixCoefficients,
+        refresh_rate: f64,
+    ) -> bool {
+        match policy {
+            JacobianPolicy::EveryIteration => true,
+            JacobianPolicy::EveryStep => !self.fresh,
+            JacobianPolicy::Reuse { max_age } => match lin {
+                None => true,
+                Some(l) => {
+                    !self.fresh
+                        && (self.force_refresh
+                            || l.age >= max_age
+                            || (l.coef.c_k / coef.c_k - 1.0).abs() > refresh_rate)
+                }
+            },
+        }
+    }
+
+    fn factorized(&mut self) {
+        self.fresh = true;
+        self.force_refresh = false;
+    }
+
+    fn reused(&mut self) {
+        if !self.fresh {
+            self.stale_used = true;
+        }
+    }
+
+    /// The convergence decision after correction `it` with WRMS norm `err`: converged (≤ 1,
+    /// and ≤ 1e-3 at the first iteration), failed (non-finite, or growing corrections), or go
+    /// on, with a refresh of a stale matrix when the contraction rate exceeds `refresh_rate`.
+    fn decide(&mut self, err: f64, it: usize, opts: &NewtonOptions) -> Decision {
+        if !err.is_finite() {
+            return Decision::Failed(format!("non-finite Newton correction at iteration {it}"));
+        }
+        let rate = err / self.err_prev;
+        if err <= 1.0 && (it > 0 || err <= 1e-3) {
+            return Decision::Converged;
+        }
+        if it > 0 && rate >= 1.0 {
+            return Decision::Failed(format!(
+                "Newton corrections grow (WRMS {:.3e} -> {err:.3e} at iteration {it})",
+                self.err_prev
+            ));
+        }
+        if it > 0
+            && rate > opts.refresh_rate
+            && !matches!(opts.jacobian, JacobianPolicy::EveryIteration)
+        {
+            self.force_refresh = true;
+            self.fresh = false;
+        }
+        self.err_prev = err;
+        Decision::Continue(format!(
+            "no convergence in {} Newton iterations (last WRMS correction {err:.3e})",
+            opts.max_iterations
+        ))
     }
 }
 
@@ -575,10 +703,7 @@ impl GenAlpha {
                 st.q[i] =
                     s0.q[i] + h * s0.v[i] + h * h * (0.5 - beta) * s0.a[i] + h * h * beta * a1;
             }
-            let mut fresh = false;
-            let mut stale_used = false;
-            let mut force_refresh = attempt > 0;
-            let mut err_prev = f64::INFINITY;
+            let mut nt = NewtonTrack::new(attempt > 0);
             let (q_scale, l_scale) = state_scale(opts.scale, s0, &st);
             let mut converged = false;
             for it in 0..opts.max_iterations {
@@ -588,16 +713,8 @@ impl GenAlpha {
                     last_msg = format!("non-finite residual entry {i} at Newton iteration {it}");
                     break;
                 }
-                let need = match policy {
-                    JacobianPolicy::EveryIteration => true,
-                    JacobianPolicy::EveryStep => !fresh,
-                    JacobianPolicy::Reuse { max_age } => {
-                        self.lin.is_none()
-                            || (!fresh
-                                && (force_refresh
-                                    || self.lin.as_ref().is_some_and(|l| l.age >= max_age)))
-                    }
-                };
+                let need =
+                    nt.needs_factorization(policy, self.lin.as_ref(), coef, opts.refresh_rate);
                 if need {
                     // Record first: a failing factorisation leaves no usable matrix.
                     self.lin = None;
@@ -612,10 +729,9 @@ impl GenAlpha {
                         age: 0,
                     });
                     stats.factorizations += 1;
-                    fresh = true;
-                    force_refresh = false;
-                } else if !fresh {
-                    stale_used = true;
+                    nt.factorized();
+                } else {
+                    nt.reused();
                 }
                 r.iter_mut().for_each(|x| *x *= -sc);
                 c.iter_mut().for_each(|x| *x = -*x);
@@ -626,33 +742,17 @@ impl GenAlpha {
                         st.v[i] += gamma_p * dq;
                         st.qdd[i] += beta_p * dq;
                     });
-                if !err.is_finite() {
-                    last_msg = format!("non-finite Newton correction at iteration {it}");
-                    break;
+                match nt.decide(err, it, &opts) {
+                    Decision::Converged => {
+                        converged = true;
+                        break;
+                    }
+                    Decision::Failed(msg) => {
+                        last_msg = msg;
+                        break;
+                    }
+                    Decision::Continue(msg) => last_msg = msg,
                 }
-                let rate = err / err_prev;
-                if err <= 1.0 && (it > 0 || err <= 1e-3) {
-                    converged = true;
-                    break;
-                }
-                if it > 0 && rate >= 1.0 {
-                    last_msg = format!(
-                        "Newton corrections grow (WRMS {err_prev:.3e} -> {err:.3e} at iteration {it})"
-                    );
-                    break;
-                }
-                if it > 0
-                    && rate > opts.refresh_rate
-                    && !matches!(policy, JacobianPolicy::EveryIteration)
-                {
-                    force_refresh = true;
-                    fresh = false;
-                }
-                err_prev = err;
-                last_msg = format!(
-                    "no convergence in {} Newton iterations (last WRMS correction {err:.3e})",
-                    opts.max_iterations
-                );
             }
             if converged {
                 // a_{n+1} += (1 − α_f)/(1 − α_m) q''_{n+1}
@@ -666,7 +766,7 @@ impl GenAlpha {
                 return Ok(Outcome::Converged(st, stats));
             }
             // Retry once with a fresh Jacobian at every iteration start if a stale one was used.
-            if !(stale_used || matches!(policy, JacobianPolicy::Reuse { .. })) || attempt == 1 {
+            if !(nt.stale_used || matches!(policy, JacobianPolicy::Reuse { .. })) || attempt == 1 {
                 break;
             }
             stats.rejected += 1;
@@ -738,10 +838,7 @@ impl GenAlpha {
                 st.q[i] = s0.q[i] + h * s0.v[i] + 0.5 * h * h * acc;
             }
             let (q_scale, l_scale) = state_scale(opts.scale, s0, &st);
-            let mut fresh = false;
-            let mut stale_used = false;
-            let mut force_refresh = attempt > 0;
-            let mut err_prev = f64::INFINITY;
+            let mut nt = NewtonTrack::new(attempt > 0);
             let mut converged = false;
             for it in 0..opts.max_iterations {
                 // r = 2 M a + ∇Π_{n+1} + 2 Φ_qᵀ λ, so ½ (r + ∇Π_n) = M a + ½ (∇Π_n + ∇Π_{n+1}) + Φ_qᵀ λ.
@@ -783,16 +880,8 @@ impl GenAlpha {
                 }
                 c.copy_from_slice(&phi1);
                 c.iter_mut().for_each(|x| *x = -*x);
-                let need = match policy {
-                    JacobianPolicy::EveryIteration => true,
-                    JacobianPolicy::EveryStep => !fresh,
-                    JacobianPolicy::Reuse { max_age } => {
-                        self.lin.is_none()
-                            || (!fresh
-                                && (force_refresh
-                                    || self.lin.as_ref().is_some_and(|l| l.age >= max_age)))
-                    }
-                };
+                let need =
+                    nt.needs_factorization(policy, self.lin.as_ref(), coef, opts.refresh_rate);
                 if need {
                     self.lin = None;
                     sys.factorize(t1, &st.q, &st.v, &two_l, coef)?;
@@ -806,10 +895,9 @@ impl GenAlpha {
                         age: 0,
                     });
                     stats.factorizations += 1;
-                    fresh = true;
-                    force_refresh = false;
-                } else if !fresh {
-                    stale_used = true;
+                    nt.factorized();
+                } else {
+                    nt.reused();
                 }
                 sys.solve(&mut r, &mut c)?;
                 stats.iterations += 1;
@@ -819,33 +907,17 @@ impl GenAlpha {
                         st.v[i] += 2.0 * dq / h;
                         st.qdd[i] += 2.0 * dq / (h * h);
                     });
-                if !err.is_finite() {
-                    last_msg = format!("non-finite Newton correction at iteration {it}");
-                    break;
+                match nt.decide(err, it, &opts) {
+                    Decision::Converged => {
+                        converged = true;
+                        break;
+                    }
+                    Decision::Failed(msg) => {
+                        last_msg = msg;
+                        break;
+                    }
+                    Decision::Continue(msg) => last_msg = msg,
                 }
-                let rate = err / err_prev;
-                if err <= 1.0 && (it > 0 || err <= 1e-3) {
-                    converged = true;
-                    break;
-                }
-                if it > 0 && rate >= 1.0 {
-                    last_msg = format!(
-                        "Newton corrections grow (WRMS {err_prev:.3e} -> {err:.3e} at iteration {it})"
-                    );
-                    break;
-                }
-                if it > 0
-                    && rate > opts.refresh_rate
-                    && !matches!(policy, JacobianPolicy::EveryIteration)
-                {
-                    force_refresh = true;
-                    fresh = false;
-                }
-                err_prev = err;
-                last_msg = format!(
-                    "no convergence in {} Newton iterations (last WRMS correction {err:.3e})",
-                    opts.max_iterations
-                );
             }
             if converged {
                 st.a.copy_from_slice(&st.qdd);
@@ -854,7 +926,7 @@ impl GenAlpha {
                 }
                 return Ok(Outcome::Converged(st, stats));
             }
-            if !(stale_used || matches!(policy, JacobianPolicy::Reuse { .. })) || attempt == 1 {
+            if !(nt.stale_used || matches!(policy, JacobianPolicy::Reuse { .. })) || attempt == 1 {
                 break;
             }
             stats.rejected += 1;
@@ -862,9 +934,9 @@ impl GenAlpha {
         Ok(Outcome::Failed(last_msg))
     }
 
-    /// Local error estimate of the step `s0 → s1` (WRMS ≤ 1 is acceptable).
+    /// Local error estimate of the step `s0 → s1` (≤ 1 is acceptable) on the DOFs (WRMS).
     pub fn error_estimate(&self, ad: &Adaptive, s0: &State, s1: &State, h: f64) -> f64 {
-        let k = h * h * (self.params.beta - 1.0 / 6.0).abs();
+        let k = self.error_factor(h);
         let n = s0.q.len().max(1);
         let mut sum = 0.0;
         for i in 0..s0.q.len() {
@@ -875,9 +947,55 @@ impl GenAlpha {
         (sum / n as f64).sqrt()
     }
 
+    /// The factor k of the error estimate `e = k (q''_{n+1} − q''_n)` of the scheme.
+    fn error_factor(&self, h: f64) -> f64 {
+        match self.scheme {
+            Scheme::GeneralizedAlpha => h * h * (self.params.beta - 1.0 / 6.0).abs(),
+            Scheme::EnergyConserving => h * h / 12.0,
+        }
+    }
+
+    /// Local error estimate of the step on the model's observed points (see
+    /// [`ErrorEstimate::Points`]), max over the points (3 entries each) of
+    /// |e_p| / (atol + rtol |y_p|); None if the model observes nothing.
+    pub fn observed_error_estimate<S: DynamicSystem>(
+        &self,
+        sys: &S,
+        ad: &Adaptive,
+        s0: &State,
+        s1: &State,
+        h: f64,
+    ) -> Option<f64> {
+        let which = match ad.estimate {
+            ErrorEstimate::Dofs => return None,
+            ErrorEstimate::Points => super::Observation::Points,
+            ErrorEstimate::Centers => super::Observation::Centers,
+        };
+        let k = self.error_factor(h);
+        let d: Vec<f64> = s1
+            .qdd
+            .iter()
+            .zip(&s0.qdd)
+            .map(|(a, b)| k * (a - b))
+            .collect();
+        let mut e = Vec::new();
+        let mut y = Vec::new();
+        if !sys.observe(which, &d, &mut e) || !sys.observe(which, &s1.q, &mut y) {
+            return None;
+        }
+        let norm = |v: &[f64]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
+        Some(
+            e.chunks(3)
+                .zip(y.chunks(3))
+                .map(|(e, y)| norm(e) / (ad.atol + ad.rtol * norm(y)))
+                .fold(0.0, f64::max),
+        )
+    }
+
     /// One accepted adaptive step of at most `h_try` (and at most `h_limit`): rejected attempts
     /// shrink h by the error estimate (or halve it on Newton failure). Returns the new state,
-    /// the step taken, the proposed next step and the counters.
+    /// the step taken, the proposed next step and the counters (of the accepted attempt and
+    /// the rejected ones that converged; a failed Newton attempt reports no counts).
     pub fn step_adaptive<S: DynamicSystem>(
         &mut self,
         sys: &mut S,
@@ -886,19 +1004,13 @@ impl GenAlpha {
         h_limit: f64,
         ad: &Adaptive,
     ) -> Result<(State, f64, f64, StepStats)> {
-        if self.scheme != Scheme::GeneralizedAlpha {
-            return Err(Error::Input(
-                "adaptive steps: the local error estimate is generalized-α's; the \
-                 energy-conserving scheme takes fixed steps"
-                    .into(),
-            ));
-        }
         let mut h = h_try.min(h_limit);
         let mut total = StepStats::default();
+        let mut newton_failed = false;
         loop {
             if h < ad.h_min {
                 return Err(Error::Linalg(format!(
-                    "adaptive generalized-α: step fell below h_min = {} at t = {}",
+                    "adaptive steps: step fell below h_min = {} at t = {}",
                     ad.h_min, s.t
                 )));
             }
@@ -906,21 +1018,42 @@ impl GenAlpha {
                 Ok((s1, st)) => {
                     total.iterations += st.iterations;
                     total.factorizations += st.factorizations;
-                    let err = self.error_estimate(ad, s, &s1, h);
-                    let fac = if err > 0.0 {
+                    let observed = self.observed_error_estimate(sys, ad, s, &s1, h);
+                    let err = observed.unwrap_or_else(|| self.error_estimate(ad, s, &s1, h));
+                    if std::env::var_os("RKDMS_TRACE_ADAPTIVE").is_some() {
+                        eprintln!(
+                            "adaptive t {:.6} h {:.3e} err {:.3e} it {} fact {}",
+                            s.t, h, err, st.iterations, st.factorizations
+                        );
+                    }
+                    let mut fac = if err > 0.0 {
                         (0.9 * err.powf(-1.0 / 3.0)).clamp(0.2, 2.0)
                     } else {
                         2.0
                     };
                     if err <= 1.0 {
+                        if observed.is_some() {
+                            // Hysteresis: h changes only by a factor of at least
+                            // ADAPTIVE_GROWTH_MIN (or on rejection), so the reused iteration
+                            // matrix stays valid between changes.
+                            fac = if newton_failed || fac < ADAPTIVE_GROWTH_MIN {
+                                1.0
+                            } else {
+                                fac
+                            };
+                        }
                         total.steps += 1;
                         return Ok((s1, h, h * fac, total));
                     }
                     total.rejected += 1;
                     h *= fac.min(0.9);
                 }
-                Err(_) => {
+                Err(e) => {
+                    if std::env::var_os("RKDMS_TRACE_ADAPTIVE").is_some() {
+                        eprintln!("adaptive t {:.6} h {:.3e} failed: {e}", s.t, h);
+                    }
                     total.rejected += 1;
+                    newton_failed = true;
                     h *= 0.5;
                 }
             }

@@ -18,8 +18,8 @@
 pub mod generalized_alpha;
 
 pub use generalized_alpha::{
-    Adaptive, GenAlpha, GenAlphaParams, JacobianPolicy, Linearization, NewtonOptions, Predictor,
-    Scheme, StepStats, ToleranceScale,
+    Adaptive, ErrorEstimate, GenAlpha, GenAlphaParams, JacobianPolicy, Linearization,
+    NewtonOptions, Predictor, Scheme, StepStats, ToleranceScale,
 };
 
 use crate::error::Result;
@@ -88,6 +88,21 @@ pub trait DynamicSystem {
     fn kinetic_energy(&self, _v: &[f64]) -> Option<f64> {
         None
     }
+    /// Observed points of the model, linear in `q` (3 entries per point, appended to `out`
+    /// after clearing it), for the local error estimate of [`Adaptive`]; false if the model
+    /// observes nothing (the default).
+    fn observe(&self, _which: Observation, _q: &[f64], _out: &mut Vec<f64>) -> bool {
+        false
+    }
+}
+
+/// Which observed points [`DynamicSystem::observe`] returns.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Observation {
+    /// Each body's centre of mass.
+    Centers,
+    /// Centres of mass, then the model's distinguished points (joints, loaded points).
+    Points,
 }
 
 /// The integrator state at one time (everything a restart needs besides the Jacobian record).

@@ -126,7 +126,7 @@ pub struct IntegratorSpec {
     pub t_end: f64,
     #[serde(default)]
     pub newton: NewtonOptions,
-    /// Adaptive step control (absent: fixed steps of at most `step`); generalized-α only.
+    /// Adaptive step control (absent: fixed steps of at most `step`).
     #[serde(default)]
     pub adaptive: Option<Adaptive>,
     /// `generalized_alpha` (default) or `energy_conserving` (discrete gradient, no numerical
@@ -449,13 +449,6 @@ impl DynamicScene {
         it.newton.validate()?;
         if let Some(a) = &it.adaptive {
             a.validate()?;
-            if it.scheme != Scheme::GeneralizedAlpha {
-                return Err(Error::Input(
-                    "integrator: adaptive steps need scheme \"generalized_alpha\" (the \
-                     energy-conserving scheme takes fixed steps)"
-                        .into(),
-                ));
-            }
         }
         let mut names = std::collections::BTreeSet::new();
         for b in &self.bodies {

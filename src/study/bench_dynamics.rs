@@ -252,8 +252,70 @@ fn bench_eliminated(
     })
 }
 
-/// The table `rkdms bench dynamics` prints.
+/// Least-squares exponent p of `ms_per_step ∝ dofs^p` over the rows of one form (None with
+/// fewer than two distinct meshes).
+pub fn cost_exponent(rows: &[BenchRow], form: &str) -> Option<f64> {
+    let pts: Vec<(f64, f64)> = rows
+        .iter()
+        .filter(|r| r.form == form)
+        .map(|r| (r.dofs as f64, r.ms_per_step))
+        .collect();
+    fit_exponent(&pts)
+}
+
+/// Slope of the least-squares line through (ln x, ln y) of the positive points.
+pub fn fit_exponent(pts: &[(f64, f64)]) -> Option<f64> {
+    let pts: Vec<(f64, f64)> = pts
+        .iter()
+        .filter(|p| p.0 > 0.0 && p.1 > 0.0)
+        .map(|p| (p.0.ln(), p.1.ln()))
+        .collect();
+    if pts.len() < 2 {
+        return None;
+    }
+    let n = pts.len() as f64;
+    let (mx, my) = (
+        pts.iter().map(|p| p.0).sum::<f64>() / n,
+        pts.iter().map(|p| p.1).sum::<f64>() / n,
+    );
+    let sxx: f64 = pts.iter().map(|p| (p.0 - mx) * (p.0 - mx)).sum();
+    let sxy: f64 = pts.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum();
+    (sxx > 0.0).then(|| sxy / sxx)
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn fit_exponent_recovers_a_power_law() {
+        let pts: Vec<(f64, f64)> = [366.0, 1302.0, 4902.0, 19014.0]
+            .iter()
+            .map(|&d: &f64| (d, 3e-3 * d.powf(1.17)))
+            .collect();
+        let p = super::fit_exponent(&pts).unwrap();
+        assert!((p - 1.17).abs() < 1e-12, "{p}");
+        assert!(super::fit_exponent(&pts[..1]).is_none());
+    }
+}
+
+/// The table `rkdms bench dynamics` prints, then per form the cost per step against the DOFs
+/// and its fitted exponent.
 pub fn format_table(rows: &[BenchRow]) -> String {
+    let mut s = table_rows(rows);
+    for form in ["multipliers", "eliminated"] {
+        if let Some(p) = cost_exponent(rows, form) {
+            s.push_str(&format!("cost per step against DOFs ({form}):"));
+            for r in rows.iter().filter(|r| r.form == form) {
+                s.push_str(&format!(" {} DOFs {:.2} ms;", r.dofs, r.ms_per_step));
+            }
+            s.push_str(&format!(
+                " fitted exponent (least squares, log ms/step against log DOFs) {p:.3}\n"
+            ));
+        }
+    }
+    s
+}
+
+fn table_rows(rows: &[BenchRow]) -> String {
     let mut s = String::from(
         "form         mesh  dofs  qp/el  steps  RTF       ms/step  resid  tangent  factor  solve  resid-ns/pt  tan-ns/pt  newton/step  fact/step  VmHWM(MiB)  drift/(mgR)  z_D(end)  |Δλ|\n",
     );

@@ -9,7 +9,7 @@
 use crate::dynamics::rigid::{Hinge, RigidBody, RigidPendulum, RigidState};
 use crate::dynamics::simulation::Simulation;
 use crate::error::{Error, Result};
-use crate::integrator::{Adaptive, Predictor, Scheme, ToleranceScale};
+use crate::integrator::{Adaptive, ErrorEstimate, Predictor, Scheme, ToleranceScale};
 use crate::plot::{Chart, Scale, Series};
 use crate::scene::dynamic::{DynamicScene, Overrides};
 use nalgebra::{Matrix3, Vector3};
@@ -71,11 +71,22 @@ fn full_step_cases() -> Vec<StepCase> {
             atol: 1e-6,
             rtol: 1e-5,
             h_min: 5e-5,
+            estimate: ErrorEstimate::Dofs,
         }),
         ..StepCase::fixed(0.9, 0.001)
     });
+    // Error estimated on the observed points (centres of mass, joints, D), issue 13 item 3.
+    for tol in ADAPTIVE_TOLS {
+        v.push(StepCase::adaptive_energy(tol, ADAPTIVE_H_MAX));
+    }
+    v.push(StepCase::adaptive_alpha(ADAPTIVE_TOLS[1], ADAPTIVE_H_MAX));
     v
 }
+
+/// Tolerances (atol in m, rtol) of the adaptive cases on the observed points.
+pub const ADAPTIVE_TOLS: [f64; 3] = [1e-5, 1e-6, 1e-7];
+/// Their maximum step (s).
+pub const ADAPTIVE_H_MAX: f64 = 0.004;
 
 pub const SECTIONS: [&str; 7] = [
     "grid",
@@ -125,10 +136,49 @@ impl StepCase {
             ..StepCase::fixed(1.0, step)
         }
     }
+    /// Adaptive energy-conserving steps with the error on the observed points, atol = rtol =
+    /// `tol`, 50 µs ≤ h ≤ `h_max`.
+    pub fn adaptive_energy(tol: f64, h_max: f64) -> StepCase {
+        StepCase {
+            label: format!(
+                "adaptive energy-conserving, points, tol {tol:e}, h ≤ {:.0} ms",
+                h_max * 1e3
+            ),
+            adaptive: Some(Adaptive {
+                atol: tol,
+                rtol: tol,
+                h_min: 5e-5,
+                estimate: ErrorEstimate::Points,
+            }),
+            ..StepCase::energy(h_max)
+        }
+    }
+    /// The same with generalized-α, ρ∞ = 0.9.
+    pub fn adaptive_alpha(tol: f64, h_max: f64) -> StepCase {
+        StepCase {
+            label: format!(
+                "adaptive gen-α ρ∞ = 0.9, points, tol {tol:e}, h ≤ {:.0} ms",
+                h_max * 1e3
+            ),
+            adaptive: Some(Adaptive {
+                atol: tol,
+                rtol: tol,
+                h_min: 5e-5,
+                estimate: ErrorEstimate::Points,
+            }),
+            ..StepCase::fixed(0.9, h_max)
+        }
+    }
     /// Same integrator family and Newton options (the chart's series).
     fn family(&self) -> String {
         let mut f = match (self.scheme, self.adaptive) {
-            (Scheme::EnergyConserving, _) => "energy-conserving".to_string(),
+            (Scheme::EnergyConserving, Some(a)) => {
+                format!("adaptive energy-conserving ({:?})", a.estimate)
+            }
+            (Scheme::EnergyConserving, None) => "energy-conserving".to_string(),
+            (_, Some(a)) if a.estimate != ErrorEstimate::Dofs => {
+                format!("adaptive ρ∞ = {} ({:?})", self.rho_inf, a.estimate)
+            }
             (_, Some(a)) => format!("adaptive ρ∞ = {}, rtol {:e}", self.rho_inf, a.rtol),
             (_, None) => format!("gen-α ρ∞ = {}", self.rho_inf),
         };
@@ -161,12 +211,16 @@ pub const STEPS_MAX_ERROR_Z_D: f64 = 5e-3;
 
 /// Residual evaluations of a run (one per Newton iteration, plus one per step for the
 /// energy-conserving scheme's ∇Π_n): the deterministic measure of work of the choice.
+/// Counted by the model where recorded ([`RunRecord::residuals`]: also the iterations of
+/// failed Newton attempts and of rejected adaptive steps, and the start); else from the counters.
 pub fn residual_evaluations(r: &StepsRecord) -> usize {
-    r.run.newton
-        + match r.case.scheme {
-            Scheme::GeneralizedAlpha => 0,
-            Scheme::EnergyConserving => r.run.steps,
-        }
+    r.run.residuals.unwrap_or(
+        r.run.newton
+            + match r.case.scheme {
+                Scheme::GeneralizedAlpha => 0,
+                Scheme::EnergyConserving => r.run.steps,
+            },
+    )
 }
 
 /// The default integrator setting from the evidence: among the cases with the library's
@@ -270,6 +324,17 @@ pub struct RunRecord {
     pub energy_change_1s: Option<f64>,
     /// max_t |z_D − z_D,ref| (m), filled for the work-precision grid.
     pub error_z_d: Option<f64>,
+    /// Residual evaluations counted by the model over the run, and up to
+    /// [`STEPS_ERROR_HORIZON`] (with the wall time to there).
+    #[serde(default)]
+    pub residuals: Option<usize>,
+    #[serde(default)]
+    pub residuals_horizon: Option<usize>,
+    #[serde(default)]
+    pub wall_horizon_s: Option<f64>,
+    /// Smallest and largest step taken (s).
+    #[serde(default)]
+    pub h_range: Option<(f64, f64)>,
 }
 
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -426,14 +491,28 @@ fn record_run(
         z_d: vec![(0.0, o0.pos_d[2])],
         energy_change_1s: None,
         error_z_d: None,
+        residuals: None,
+        residuals_horizon: None,
+        wall_horizon_s: None,
+        h_range: None,
     };
     let n = (t_end / sample).round() as usize;
+    let r0 = sim.mb.times.residuals;
     let tw = Instant::now();
     for i in 0..n {
         match sim.advance((i + 1) as f64 * sample - sim.time()) {
             Ok(st) => {
                 rec.steps += st.steps;
                 rec.newton += st.newton_iterations;
+                if st.steps > 0 {
+                    let h = sample / st.steps as f64;
+                    let (lo, hi) = rec.h_range.unwrap_or((h, h));
+                    rec.h_range = Some((lo.min(h), hi.max(h)));
+                }
+                if ((i + 1) as f64 * sample - STEPS_ERROR_HORIZON).abs() < 0.5 * sample {
+                    rec.residuals_horizon = Some(sim.mb.times.residuals - r0);
+                    rec.wall_horizon_s = Some(tw.elapsed().as_secs_f64());
+                }
             }
             Err(e) => {
                 rec.failure = Some(e.to_string());
@@ -457,6 +536,7 @@ fn record_run(
     }
     rec.wall_s = tw.elapsed().as_secs_f64();
     rec.t_reached = sim.time();
+    rec.residuals = Some(sim.mb.times.residuals - r0);
     Ok(rec)
 }
 
@@ -828,33 +908,54 @@ pub fn write(report: &StudyReport, out: &Path) -> Result<()> {
         }
         f
     };
-    for (name, title, ylabel, pick) in [
+    for (name, title, xlabel, ylabel, pick) in [
         (
             "dynamics.steps_energy",
             "Integrator settings: max |E − E0| / (m g R) against wall time",
+            "wall time (s)",
             "energy error",
             0usize,
         ),
         (
             "dynamics.steps_z_d",
             "Integrator settings: max |z_D − z_D,ref| (t ≤ 0.6 s) against wall time",
+            "wall time (s)",
             "z_D error (m)",
             1,
         ),
+        (
+            "dynamics.steps_energy_work",
+            "Integrator settings: max |E − E0| / (m g R) over 2 s against residual evaluations",
+            "residual evaluations (2 s)",
+            "energy error",
+            2,
+        ),
+        (
+            "dynamics.steps_z_d_work",
+            "Integrator settings: max |z_D − z_D,ref| (t ≤ 0.6 s) against residual evaluations to 0.6 s",
+            "residual evaluations (0.6 s)",
+            "z_D error (m)",
+            3,
+        ),
     ] {
-        let mut c = Chart::new(title, "wall time (s)", ylabel, Scale::Log10, Scale::Log10);
+        let mut c = Chart::new(title, xlabel, ylabel, Scale::Log10, Scale::Log10);
         for f in &families {
             let pts: Vec<(f64, f64)> = report
                 .steps
                 .iter()
                 .filter(|r| !r.reference && r.case.family() == *f && r.run.failure.is_none())
                 .filter_map(|r| {
-                    let y = if pick == 0 {
+                    let y = if pick % 2 == 0 {
                         Some(r.run.max_energy_drift_rel)
                     } else {
                         r.error_z_d
                     };
-                    y.filter(|y| *y > 0.0).map(|y| (r.run.wall_s, y))
+                    let x = match pick {
+                        0 | 1 => Some(r.run.wall_s),
+                        2 => Some(residual_evaluations(r) as f64),
+                        _ => r.run.residuals_horizon.map(|x| x as f64),
+                    };
+                    y.filter(|y| *y > 0.0).zip(x).map(|(y, x)| (x, y))
                 })
                 .collect();
             if !pts.is_empty() {
@@ -980,17 +1081,23 @@ pub fn write(report: &StudyReport, out: &Path) -> Result<()> {
     }
     if !report.steps.is_empty() {
         md.push_str(&format!(
-            "\n## Integrator settings (scene mesh, {} s): work-precision\n\nEach run from `rkdms study dynamics --only steps`, one after the other in one process (wall times comparable within this table only). z_D error: max |z_D − z_D,ref| for t ≤ {STEPS_ERROR_HORIZON} s against the reference row. Charts: `dynamics.steps_energy.svg`, `dynamics.steps_z_d.svg`.\n\n| setting | steps | Newton/step | residual evaluations | wall (s) | max drift/(mgR) | E(t_end)−E(0) | max |Φ| (m) | z_D error (m) | failure |\n|---|---|---|---|---|---|---|---|---|---|\n",
+            "\n## Integrator settings (scene mesh, {} s): work-precision\n\nEach run from `rkdms study dynamics --only steps`, one after the other in one process (wall times comparable within this table only). z_D error: max |z_D − z_D,ref| for t ≤ {STEPS_ERROR_HORIZON} s against the reference row. Charts against wall time: `dynamics.steps_energy.svg`, `dynamics.steps_z_d.svg`; against residual evaluations (counted by the model, failed and rejected attempts included): `dynamics.steps_energy_work.svg` (2 s), `dynamics.steps_z_d_work.svg` (to 0.6 s). h range: smallest and largest mean step over the 8 ms sampling windows.\n\n| setting | steps | Newton/step | residual evaluations | to 0.6 s | wall (s) | to 0.6 s | h range (ms) | max drift/(mgR) | E(t_end)−E(0) | max |Φ| (m) | z_D error (m) | failure |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
             report.steps_t_end
         ));
         for r in &report.steps {
             md.push_str(&format!(
-                "| {} | {} | {:.2} | {} | {:.2} | {:.3e} | {:.3e} | {:.1e} | {} | {} |\n",
+                "| {} | {} | {:.2} | {} | {} | {:.2} | {} | {} | {:.3e} | {:.3e} | {:.1e} | {} | {} |\n",
                 r.case.label,
                 r.run.steps,
                 r.run.newton as f64 / r.run.steps.max(1) as f64,
                 residual_evaluations(r),
+                r.run.residuals_horizon.map(|x| x.to_string()).unwrap_or_default(),
                 r.run.wall_s,
+                r.run.wall_horizon_s.map(|x| format!("{x:.2}")).unwrap_or_default(),
+                r.run
+                    .h_range
+                    .map(|(a, b)| format!("{:.3}–{:.3}", a * 1e3, b * 1e3))
+                    .unwrap_or_default(),
                 r.run.max_energy_drift_rel,
                 r.run.final_energy_change_rel,
                 r.run.max_constraint_violation,
