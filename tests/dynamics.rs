@@ -402,6 +402,7 @@ fn adaptive_advance_hits_the_end_time() {
             rtol,
             h_min: 1e-9,
             estimate: Default::default(),
+            h_floor: None,
         });
         s.integrator.newton.rtol = 1e-10;
         s.integrator.newton.atol = 1e-12;
@@ -849,6 +850,7 @@ fn adaptive_energy_steps_on_observed_points() {
             rtol: tol,
             h_min: 5e-5,
             estimate: ErrorEstimate::Points,
+            h_floor: None,
         });
         s
     };

@@ -441,6 +441,7 @@ fn adaptive_steps_follow_the_tolerance() {
             rtol,
             h_min: 1e-9,
             estimate: Default::default(),
+            h_floor: None,
         };
         let mut s = ga
             .initialize(

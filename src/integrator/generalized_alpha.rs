@@ -265,6 +265,13 @@ pub struct Adaptive {
     /// What the error is measured on.
     #[serde(default)]
     pub estimate: ErrorEstimate,
+    /// A step that could not be halved without falling below this (s) is accepted whatever
+    /// the estimate says (Newton failures still halve it, down to `h_min`). On the shells the
+    /// estimate follows the elastic oscillation that neither the step nor the mesh resolves in
+    /// the violent phase; the floor keeps the step there at the fixed step that meets the
+    /// accuracy target, and the estimate lengthens it where the motion allows.
+    #[serde(default)]
+    pub h_floor: Option<f64>,
 }
 
 /// The quantities the local error estimate of [`Adaptive`] is measured on.
@@ -279,9 +286,10 @@ pub enum ErrorEstimate {
     /// each body's centre of mass, the joint points and the loaded points), max over the points
     /// of |e_p| / (atol + rtol |y_p|). The rigid-body-like motion the outputs are made of;
     /// falls back to [`ErrorEstimate::Dofs`] if the model observes nothing. With it the
-    /// controller keeps the step of an accepted attempt unless it may grow by at least
-    /// [`ADAPTIVE_GROWTH_MIN`] (so a reused iteration matrix stays valid), and does not grow
-    /// after a Newton failure in the same step.
+    /// controller changes h by powers of two only: an accepted step is kept, or doubled when the
+    /// estimate allows a factor 2 and Newton did not fail in it; a rejected one is halved as
+    /// often as the estimate asks (so a reused iteration matrix stays valid between the rare
+    /// changes: with continuous factors the pendulum refactorised nearly every step).
     Points,
     /// As [`ErrorEstimate::Points`] with the bodies' centres of mass only.
     Centers,
@@ -300,14 +308,17 @@ impl Adaptive {
                 )));
             }
         }
+        if let Some(f) = self.h_floor {
+            if !(f.is_finite() && f >= self.h_min) {
+                return Err(Error::Input(format!(
+                    "adaptive: h_floor = {f} must be finite and at least h_min = {}",
+                    self.h_min
+                )));
+            }
+        }
         Ok(())
     }
 }
-
-/// Smallest growth of an accepted step under [`ErrorEstimate::Points`] / `Centers`; below it
-/// the step is kept (measured on the pendulum: with 1.2 and shrinking accepted steps, 150
-/// factorizations in 0.6 s against 40 at fixed steps).
-pub const ADAPTIVE_GROWTH_MIN: f64 = 1.5;
 
 /// How many times the measured round-off response of the multipliers a Δλ may be and still
 /// count as converged (see [`GenAlpha::multiplier_resolution`]).
@@ -995,7 +1006,9 @@ impl GenAlpha {
     /// One accepted adaptive step of at most `h_try` (and at most `h_limit`): rejected attempts
     /// shrink h by the error estimate (or halve it on Newton failure). Returns the new state,
     /// the step taken, the proposed next step and the counters (of the accepted attempt and
-    /// the rejected ones that converged; a failed Newton attempt reports no counts).
+    /// the rejected ones that converged; a failed Newton attempt reports no counts). With the
+    /// environment variable `RKDMS_TRACE_ADAPTIVE` set, every attempt is printed to stderr
+    /// (t, h, estimate, iterations, factorizations, or the Newton failure).
     pub fn step_adaptive<S: DynamicSystem>(
         &mut self,
         sys: &mut S,
@@ -1008,7 +1021,8 @@ impl GenAlpha {
         let mut total = StepStats::default();
         let mut newton_failed = false;
         loop {
-            if h < ad.h_min {
+            // A step that lands on h_limit may be below h_min (the end of an advance).
+            if h < ad.h_min && h < h_limit {
                 return Err(Error::Linalg(format!(
                     "adaptive steps: step fell below h_min = {} at t = {}",
                     ad.h_min, s.t
@@ -1031,22 +1045,31 @@ impl GenAlpha {
                     } else {
                         2.0
                     };
-                    if err <= 1.0 {
+                    let floored = ad.h_floor.is_some_and(|f| 0.5 * h < f * (1.0 - 1e-9));
+                    if err <= 1.0 || floored {
                         if observed.is_some() {
-                            // Hysteresis: h changes only by a factor of at least
-                            // ADAPTIVE_GROWTH_MIN (or on rejection), so the reused iteration
-                            // matrix stays valid between changes.
-                            fac = if newton_failed || fac < ADAPTIVE_GROWTH_MIN {
-                                1.0
+                            // Steps in powers of two: h doubles when the estimate allows a
+                            // factor 2 (and Newton did not fail), else stays, so the reused
+                            // iteration matrix stays valid between the rare changes.
+                            // Below the floor (after Newton failures) h doubles back to it.
+                            let below = ad.h_floor.is_some_and(|f| 2.0 * h <= f * (1.0 + 1e-9));
+                            fac = if !newton_failed && (fac >= 2.0 || below) {
+                                2.0
                             } else {
-                                fac
+                                1.0
                             };
                         }
                         total.steps += 1;
                         return Ok((s1, h, h * fac, total));
                     }
                     total.rejected += 1;
-                    h *= fac.min(0.9);
+                    h = if observed.is_some() {
+                        // Halve as often as the estimate asks (at least once).
+                        let k = (1.0 / fac.min(0.9)).log2().ceil().max(1.0);
+                        Self::shrunk(h * 0.5f64.powf(k), h_limit)
+                    } else {
+                        Self::shrunk(h * fac.min(0.9), h_limit)
+                    };
                 }
                 Err(e) => {
                     if std::env::var_os("RKDMS_TRACE_ADAPTIVE").is_some() {
@@ -1054,9 +1077,19 @@ impl GenAlpha {
                     }
                     total.rejected += 1;
                     newton_failed = true;
-                    h *= 0.5;
+                    h = Self::shrunk(0.5 * h, h_limit);
                 }
             }
+        }
+    }
+
+    /// A retried step of `h` < `h_limit` that would leave a sliver of less than a quarter
+    /// of itself before `h_limit` takes half of `h_limit` instead (two even steps to land).
+    fn shrunk(h: f64, h_limit: f64) -> f64 {
+        if h < h_limit && h_limit - h < 0.25 * h {
+            0.5 * h_limit
+        } else {
+            h
         }
     }
 }

@@ -72,20 +72,21 @@ fn full_step_cases() -> Vec<StepCase> {
             rtol: 1e-5,
             h_min: 5e-5,
             estimate: ErrorEstimate::Dofs,
+            h_floor: None,
         }),
         ..StepCase::fixed(0.9, 0.001)
     });
     // Error estimated on the observed points (centres of mass, joints, D), issue 13 item 3.
-    for tol in ADAPTIVE_TOLS {
-        v.push(StepCase::adaptive_energy(tol, ADAPTIVE_H_MAX));
+    // Without a floor the estimate follows the elastic oscillation of the violent phase.
+    v.push(StepCase::adaptive_energy(1e-6, ADAPTIVE_H_MAX, None));
+    for (tol, floor) in [(1e-5, 0.001), (1e-6, 0.001), (1e-5, 0.0005)] {
+        v.push(StepCase::adaptive_energy(tol, ADAPTIVE_H_MAX, Some(floor)));
     }
-    v.push(StepCase::adaptive_alpha(ADAPTIVE_TOLS[1], ADAPTIVE_H_MAX));
+    v.push(StepCase::adaptive_alpha(1e-6, ADAPTIVE_H_MAX, Some(0.001)));
     v
 }
 
-/// Tolerances (atol in m, rtol) of the adaptive cases on the observed points.
-pub const ADAPTIVE_TOLS: [f64; 3] = [1e-5, 1e-6, 1e-7];
-/// Their maximum step (s).
+/// Maximum step of the adaptive cases on the observed points (s).
 pub const ADAPTIVE_H_MAX: f64 = 0.004;
 
 pub const SECTIONS: [&str; 7] = [
@@ -100,6 +101,12 @@ pub const SECTIONS: [&str; 7] = [
 
 /// `--only redraw` runs nothing: the tables and charts are rewritten from the saved JSON.
 pub const REDRAW: &str = "redraw";
+
+fn floor_label(h_floor: Option<f64>) -> String {
+    h_floor
+        .map(|f| format!(", floor {:.1} ms", f * 1e3))
+        .unwrap_or_default()
+}
 
 /// One integrator setting of the `steps` section (work-precision of the step choice on the
 /// scene's own mesh).
@@ -137,34 +144,38 @@ impl StepCase {
         }
     }
     /// Adaptive energy-conserving steps with the error on the observed points, atol = rtol =
-    /// `tol`, 50 µs ≤ h ≤ `h_max`.
-    pub fn adaptive_energy(tol: f64, h_max: f64) -> StepCase {
+    /// `tol`, 50 µs ≤ h ≤ `h_max`, accepted at `h_floor` whatever the estimate.
+    pub fn adaptive_energy(tol: f64, h_max: f64, h_floor: Option<f64>) -> StepCase {
         StepCase {
             label: format!(
-                "adaptive energy-conserving, points, tol {tol:e}, h ≤ {:.0} ms",
-                h_max * 1e3
+                "adaptive energy-conserving, points, tol {tol:e}, h ≤ {:.0} ms{}",
+                h_max * 1e3,
+                floor_label(h_floor)
             ),
             adaptive: Some(Adaptive {
                 atol: tol,
                 rtol: tol,
                 h_min: 5e-5,
                 estimate: ErrorEstimate::Points,
+                h_floor,
             }),
             ..StepCase::energy(h_max)
         }
     }
     /// The same with generalized-α, ρ∞ = 0.9.
-    pub fn adaptive_alpha(tol: f64, h_max: f64) -> StepCase {
+    pub fn adaptive_alpha(tol: f64, h_max: f64, h_floor: Option<f64>) -> StepCase {
         StepCase {
             label: format!(
-                "adaptive gen-α ρ∞ = 0.9, points, tol {tol:e}, h ≤ {:.0} ms",
-                h_max * 1e3
+                "adaptive gen-α ρ∞ = 0.9, points, tol {tol:e}, h ≤ {:.0} ms{}",
+                h_max * 1e3,
+                floor_label(h_floor)
             ),
             adaptive: Some(Adaptive {
                 atol: tol,
                 rtol: tol,
                 h_min: 5e-5,
                 estimate: ErrorEstimate::Points,
+                h_floor,
             }),
             ..StepCase::fixed(0.9, h_max)
         }
