@@ -822,8 +822,8 @@ fn the_default_scene_uses_the_chosen_integrator_setting() {
 /// Adaptive energy-conserving steps with the error measured on the observed points (centres of
 /// mass, joints, D; issue 13 item 3): the observed centres are the bodies' centroids, the
 /// energy stays conserved, the joints hold, the tolerance controls the error against a fine
-/// fixed-step run, and at the loose tolerance fewer residuals are evaluated than with fixed
-/// steps of the same accuracy.
+/// fixed-step run (tighter: smaller error, more residuals), and the loose tolerance evaluates
+/// fewer residuals than fixed 2 ms steps.
 #[test]
 fn adaptive_energy_steps_on_observed_points() {
     use rkdms::integrator::{Adaptive, DynamicSystem, ErrorEstimate, Observation, Scheme};
@@ -887,6 +887,9 @@ fn adaptive_energy_steps_on_observed_points() {
         "fixed 2 ms: {n_fix} residuals, {e_fix:.2e} m; adaptive tol 1e-5: {n_lo} residuals, \
          {e_lo:.2e} m, drift {d_lo:.1e}; tol 1e-7: {n_hi} residuals, {e_hi:.2e} m, drift {d_hi:.1e}"
     );
+    // Measured (n = 2, 0.4 s): fixed 2 ms 790 residuals, 8.6e-5 m; tol 1e-5 436, 2.7e-4 m, drift
+    // 3.9e-7; tol 1e-7 1371, 2.2e-5 m, drift 1.1e-7. The loose tolerance is not more accurate than
+    // fixed 2 ms, so only the order of work and error is asserted, not a saving at equal error.
     assert!(v_lo.max(v_hi) <= 1e-10);
     assert!(d_lo.max(d_hi) < 3e-5, "{d_lo} {d_hi}");
     assert!(e_hi < e_lo, "{e_hi} vs {e_lo}");
