@@ -111,6 +111,13 @@ pub enum Predictor {
     /// (`docs/study/dynamics.notes.md`, "Newton iterations").
     #[default]
     ConstantAcceleration,
+    /// Energy-conserving scheme only (generalized-α treats it as `ConstantAcceleration`):
+    /// the mean acceleration of the step extrapolated linearly from the last two steps,
+    /// 2 a_{n−1/2} − a_{n−3/2} (the state's `a` holds the previous step's mean acceleration).
+    /// Not better on the double pendulum (default scene, 2 s): 9279 Newton iterations against
+    /// 9144, 1742 against 1588 up to 0.6 s (the extrapolation amplifies the step-to-step
+    /// oscillation of the accelerations), 7537 against 7556 after (`docs/study/dynamics.notes.md`).
+    LinearAcceleration,
 }
 
 /// What the relative Newton tolerance is relative to.
@@ -703,7 +710,7 @@ impl GenAlpha {
             for i in 0..n {
                 let x = match opts.predictor {
                     Predictor::ZeroAcceleration => 0.0,
-                    Predictor::ConstantAcceleration => s0.qdd[i],
+                    Predictor::ConstantAcceleration | Predictor::LinearAcceleration => s0.qdd[i],
                 };
                 st.qdd[i] = x;
                 // `a` holds the part without q''_{n+1}; the finalisation adds kq q''_{n+1}.
@@ -843,6 +850,7 @@ impl GenAlpha {
                 let acc = match opts.predictor {
                     Predictor::ZeroAcceleration => 0.0,
                     Predictor::ConstantAcceleration => s0.qdd[i],
+                    Predictor::LinearAcceleration => 2.0 * s0.qdd[i] - s0.a[i],
                 };
                 st.qdd[i] = acc;
                 st.v[i] = s0.v[i] + h * acc;
@@ -931,7 +939,13 @@ impl GenAlpha {
                 }
             }
             if converged {
-                st.a.copy_from_slice(&st.qdd);
+                // The previous step's mean acceleration (the linear predictor's second point);
+                // equal to qdd in every other respect of the state.
+                if opts.predictor == Predictor::LinearAcceleration {
+                    st.a.copy_from_slice(&s0.qdd);
+                } else {
+                    st.a.copy_from_slice(&st.qdd);
+                }
                 if let Some(l) = &mut self.lin {
                     l.age += 1;
                 }
