@@ -255,6 +255,29 @@ enum Study {
         #[arg(long)]
         json: bool,
     },
+    /// Newton and step-control settings of the static solver (contraction test, growth, easy
+    /// iterations, initial step) over the paper's cases and smooth load paths: factorizations,
+    /// iterations and wall time against the answer, and the default the rule chooses (issue 14).
+    StaticSteps {
+        /// Coarser meshes of the paper's cases (a few minutes).
+        #[arg(long)]
+        quick: bool,
+        /// Print the report as JSON on stdout.
+        #[arg(long)]
+        json: bool,
+        /// Output directory (static_steps.json, static_steps.md).
+        #[arg(long, default_value = "docs/study")]
+        out: PathBuf,
+        /// The directory the scene paths are relative to (the repository).
+        #[arg(long, default_value = ".")]
+        root: PathBuf,
+        /// Threads per run (1: the measurements of docs/study/static_steps.md).
+        #[arg(long, default_value_t = 1)]
+        threads: usize,
+        /// Redo the analysis and the tables from a saved static_steps.json instead of running.
+        #[arg(long)]
+        from: Option<PathBuf>,
+    },
     /// Compare RKDMS, plain DMS and Bézier over knot offsets and quadrature rules.
     Basis {
         /// Print one JSON object on stdout (progress goes to stderr).
@@ -302,6 +325,17 @@ fn main() -> ExitCode {
                     json,
                 },
         } => study_membrane(&out, quick, &variants, quadrature.as_deref(), json),
+        Command::Study {
+            what:
+                Study::StaticSteps {
+                    quick,
+                    json,
+                    out,
+                    root,
+                    threads,
+                    from,
+                },
+        } => study_static_steps(quick, json, &out, &root, threads, from),
         Command::Study {
             what:
                 Study::Basis {
@@ -426,6 +460,49 @@ fn main() -> ExitCode {
             ExitCode::FAILURE
         }
     }
+}
+
+fn study_static_steps(
+    quick: bool,
+    json: bool,
+    out: &std::path::Path,
+    root: &std::path::Path,
+    threads: usize,
+    from: Option<PathBuf>,
+) -> rkdms::Result<()> {
+    use rkdms::study::static_steps as st;
+    let rep = match &from {
+        Some(p) => st::reanalyse(st::read(p)?),
+        None => st::run(root, quick, threads.max(1), &mut |m| eprintln!("{m}"))?,
+    };
+    let command = format!(
+        "rkdms study static-steps{}",
+        if rep.quick { " --quick" } else { "" }
+    );
+    let (jp, mp) = st::write(&rep, out, &command)?;
+    match &rep.choice {
+        Some(c) => eprintln!(
+            "chosen: {} (worst ratio {:.3}, paper cases {:.3}, {} factorizations); wrote {} and {}",
+            c.setting.label(),
+            c.worst_ratio,
+            c.worst_ratio_paper,
+            c.total_factorizations,
+            jp.display(),
+            mp.display()
+        ),
+        None => eprintln!(
+            "no setting is valid on every problem; wrote {} and {}",
+            jp.display(),
+            mp.display()
+        ),
+    }
+    if json {
+        println!(
+            "{}",
+            serde_json::to_string(&rep).map_err(|e| rkdms::Error::Input(e.to_string()))?
+        );
+    }
+    Ok(())
 }
 
 fn run_scene(

@@ -114,7 +114,9 @@ pub type PathResult = std::result::Result<Vec<PathPoint>, Box<PathFailure>>;
 ///
 /// After a step that converged in at most `easy_iterations` the increment grows by `growth` (up to
 /// `max_increment`); a failed step is retried with the increment times `cut`; below
-/// `min_increment` the run stops with a [`PathFailure`]. The last increment is shortened to land
+/// `min_increment` the run stops with a [`PathFailure`]. A cut increment grows back: until it is
+/// again at the size that failed, a step counts as easy also when it took no more iterations
+/// than the last converged step before the cut (any converged step, if the first step was cut). The last increment is shortened to land
 /// on `lambda_end` exactly. Load control cannot pass a limit point.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -435,6 +437,14 @@ impl<S: StaticSystem + ?Sized, F: FnMut(&PathPoint) -> ControlFlow<()>> Run<'_, 
         let mut previous = previous.cloned();
         let mut size = control.initial.min(control.max);
         let mut step = 1;
+        // Recovery after a cut: the size before the first cut of the current stretch and the
+        // iterations the last converged step took before it (none before the first step). While
+        // the size is below it, a converged step that took no more iterations than that counts as
+        // easy, so that a cut size grows back even where no step converges in `easy_iterations`
+        // (with a tight tolerance the count hardly depends on the size: Newton converges
+        // quadratically from any small enough step).
+        let mut recovery: Option<(f64, usize)> = None;
+        let mut last_iterations: Option<usize> = None;
         let mut u_new = vec![0.0; n];
         loop {
             if step > control.max_steps {
@@ -478,14 +488,23 @@ impl<S: StaticSystem + ?Sized, F: FnMut(&PathPoint) -> ControlFlow<()>> Run<'_, 
                     if self.push(point) || reached {
                         return Ok(self.points);
                     }
-                    if report.iterations <= control.easy_iterations {
+                    let recovering =
+                        recovery.is_some_and(|(_, reference)| report.iterations <= reference);
+                    if report.iterations <= control.easy_iterations || recovering {
                         size = (size * control.growth).min(control.max);
                     }
+                    if recovery.is_some_and(|(before, _)| size >= before) {
+                        recovery = None;
+                    }
+                    last_iterations = Some(report.iterations);
                     step += 1;
                 }
                 Err(failure) => {
                     report.converged = false;
                     report.failure = Some(failure.clone());
+                    if recovery.is_none() {
+                        recovery = Some((attempt_size, last_iterations.unwrap_or(usize::MAX)));
+                    }
                     size = attempt_size * control.cut;
                     if size < control.min {
                         let reason = PathFailureReason::StepTooSmall {

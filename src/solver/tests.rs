@@ -819,3 +819,85 @@ fn load_stepping_lands_on_the_end_without_a_sliver_step() {
         "{lambdas:?}"
     );
 }
+
+// ---------------------------------------------------------------------------------------------
+// Issue 14 item 2: a cut step grows back.
+
+/// The hardening spring, whose states beyond u = `wall` are refused during the first `refusals`
+/// residual calls (a hard first step that is cut four times), with no step "easy" by the iteration
+/// count (`easy_iterations` 1 while every step takes 2 or more corrections).
+fn cut_then_recover(secant: bool) -> Vec<PathPoint> {
+    let mut sys = spring();
+    let calls = std::rc::Rc::new(std::cell::Cell::new(0usize));
+    let c = calls.clone();
+    sys.admissible = Some(Box::new(move |u: &[f64]| {
+        c.set(c.get() + 1);
+        c.get() > 12 || u[0].abs() < 0.01
+    }));
+    let stepping = LoadStepping {
+        initial_increment: 0.1,
+        max_increment: 0.1,
+        easy_iterations: 1,
+        secant_predictor: secant,
+        ..Default::default()
+    };
+    let params = NewtonParams {
+        residual_rel_tol: 1e-12,
+        ..Default::default()
+    };
+    stepping.run(&mut sys, &params, keep_going).unwrap()
+}
+
+#[test]
+fn a_cut_step_grows_back_after_converged_steps() {
+    for secant in [true, false] {
+        let pts = cut_then_recover(secant);
+        let sizes: Vec<f64> = pts.windows(2).map(|w| w[1].lambda - w[0].lambda).collect();
+        // The first step was cut (below 0.01 / 1.5 of λ, the wall at u = 0.01).
+        assert!(sizes[0] < 0.02, "{sizes:?}");
+        // No step converged in easy_iterations = 1, yet the size grows back to the initial 0.1
+        // (before the fix it stayed at the cut size: over 100 steps to λ = 1).
+        assert!(
+            pts.iter().skip(1).all(|p| p.iterations > 1),
+            "{:?}",
+            pts.iter().map(|p| p.iterations).collect::<Vec<_>>()
+        );
+        assert!(pts.len() < 25, "{} steps: {sizes:?}", pts.len() - 1);
+        assert!(
+            (sizes[sizes.len() - 2] - 0.1).abs() < 1e-12,
+            "did not grow back: {sizes:?}"
+        );
+        let last = pts.last().unwrap();
+        assert_eq!(last.lambda, 1.0);
+        assert!((last.u[0] - spring_exact(1.0)).abs() < 1e-10);
+    }
+}
+
+/// Growth after a cut stops at the iteration count the path took before it: a step that is harder
+/// than the steps before the cut does not grow.
+#[test]
+fn recovery_does_not_grow_harder_steps() {
+    // The truss approaches its limit point at λ = 1: iterations rise, steps are cut, and load
+    // control must still stop there (not loop on grow-and-cut).
+    let mut sys = truss();
+    let stepping = LoadStepping {
+        initial_increment: 0.2,
+        max_increment: 0.2,
+        lambda_end: 1.5,
+        ..Default::default()
+    };
+    let fail = stepping
+        .run(&mut sys, &NewtonParams::default(), keep_going)
+        .unwrap_err();
+    assert!(
+        matches!(fail.reason, PathFailureReason::StepTooSmall { .. }),
+        "{}",
+        fail.reason
+    );
+    assert!(
+        fail.last_converged.lambda > 0.99,
+        "{}",
+        fail.last_converged.lambda
+    );
+    assert!(fail.points.len() < 200, "{} points", fail.points.len());
+}

@@ -7,3 +7,4 @@ pub mod bench_shell;
 pub mod dynamics;
 pub mod membrane;
 pub mod stages;
+pub mod static_steps;
