@@ -454,6 +454,50 @@ fn narrow_strip_rollup_reports_the_critical_point() {
     assert!(y > 0.5, "{e}");
 }
 
+/// Issue 14, item 3: the command the critical-point report gives continues the narrow strip past
+/// its limit point. Arc length with LU follows the path over the top: λ falls again while the tip
+/// swings sideways (the rolled strip tilts out of its plane), so the planar full circle is not on
+/// the equilibrium path of the discretised strip (README, issue 14).
+#[test]
+fn narrow_strip_continues_past_its_limit_point_with_arc_length_and_lu() {
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("scenes/strip_rollup_narrow.json");
+    let text = std::fs::read_to_string(&path)
+        .unwrap()
+        .replace("\"max_increment\": 0.02", "\"max_increment\": 0.1");
+    let o = opts("narrow_strip_continue");
+    let e = run_text(&text, &o).unwrap_err().to_string();
+    let state = o.out.join("state.json");
+    assert!(e.contains(&format!("--resume {}", state.display())), "{e}");
+    assert!(e.contains("\"arc_length\""), "{e}");
+    let lambda_c = rkdms::scene::statics::read_state(&state).unwrap().lambda;
+    // The scene with the two keys the report names, and a step limit for the test.
+    let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    v["factorization"] = "lu".into();
+    v["steps"] = serde_json::json!({"arc_length": {"initial_length": 0.05, "max_length": 0.2,
+        "lambda_end": 1.0, "max_steps": 40}});
+    let o2 = RunOptions {
+        resume: Some(state),
+        ..opts("narrow_strip_continue_arc")
+    };
+    // Stops after max_steps (the path does not reach λ = 1); the levels are in levels.csv.
+    let e = run_text(&v.to_string(), &o2).unwrap_err().to_string();
+    assert!(e.contains("target not reached in 40 steps"), "{e}");
+    let csv = std::fs::read_to_string(o2.out.join("levels.csv")).unwrap();
+    let rows: Vec<Vec<f64>> = csv
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').map(|x| x.parse().unwrap()).collect())
+        .collect();
+    let (lambda, uy): (Vec<f64>, Vec<f64>) = rows.iter().map(|r| (r[0], r[3])).unzip();
+    let top = lambda.iter().cloned().fold(f64::MIN, f64::max);
+    // Over the top within a few per mille of the reported point, then down again.
+    assert!(top < lambda_c + 5e-3, "top {top} vs {lambda_c}");
+    assert!(*lambda.last().unwrap() < top - 0.02, "{lambda:?}");
+    // The tip moves sideways by much more than the mesh's drift on the primary path (< 0.03).
+    let side = uy.iter().fold(0.0f64, |m, y| m.max(y.abs()));
+    assert!(side > 0.1, "tip y {uy:?}");
+}
+
 /// The slit annular plate of `scenes/slit_annular_plate.json` runs from the scene file alone on
 /// the polar map: the lifting line force at one side of the slit (tag `top`, φ = 2π) against the
 /// clamped other side (`bottom`, φ = 0) lifts the free edge, the outer point B more than the

@@ -755,9 +755,10 @@ pub fn run_from(
             "the path reaches a limit or bifurcation point at lambda = {} (smallest eigenvalue \
              of the reduced tangent {:.3e}, {:.1e} of the unloaded one, mode x/y/z \
              {:.3}/{:.3}/{:.3}; {}); the last converged state is saved in {}; to continue past \
-             it set \"factorization\": \"lu\" (load stepping then stays on the primary path \
-             through a bifurcation; a limit point needs \"arc_length\") and resume with \
-             --resume {}",
+             it set \"factorization\": \"lu\" in the scene (load stepping then stays on the \
+             primary path through a bifurcation) or, for a limit point, also \"steps\": \
+             {{\"arc_length\": {{\"initial_length\": 0.05, \"lambda_end\": {}}}}}, and run \
+             rkdms run SCENE --resume {}",
             c.lambda,
             c.softest_eigenvalue,
             c.softest_eigenvalue / c.unloaded_softest_eigenvalue,
@@ -769,6 +770,7 @@ pub fn run_from(
                 None => format!("{}", f.reason),
             },
             state_path.display(),
+            lambda_end,
             state_path.display()
         ),
         None => format!(

@@ -48,7 +48,10 @@ pub struct NewtonParams {
     /// correction is at least this factor times the previous one, i.e. the iteration does not
     /// contract. This is what stops a load-controlled step past a limit point from jumping to a
     /// remote branch. `None` disables it; it is not applied while line search is on. Default
-    /// `Some(1.0)`.
+    /// `Some(4.0)`, the setting `rkdms study static-steps` chose (docs/study/static_steps.md): at
+    /// 1.0 the first corrections of smooth large-rotation steps, which often grow before Newton
+    /// settles, fail the test and cut the steps (3–8× the factorizations); at 8 and without the
+    /// test, load stepping jumps over the two-bar truss's limit point.
     pub max_contraction: Option<f64>,
 }
 
@@ -62,7 +65,7 @@ impl Default for NewtonParams {
             line_search: false,
             line_search_max_backtracks: 10,
             divergence_factor: 1e3,
-            max_contraction: Some(1.0),
+            max_contraction: Some(4.0),
         }
     }
 }

@@ -131,7 +131,8 @@ pub struct LoadStepping {
     pub growth: f64,
     /// Increment factor after a failed step. Default 0.5.
     pub cut: f64,
-    /// A step is easy if it converged in at most this many iterations. Default 4.
+    /// A step is easy if it converged in at most this many iterations. Default 6
+    /// (docs/study/static_steps.md).
     pub easy_iterations: usize,
     /// Target load factor. Default 1.
     pub lambda_end: f64,
@@ -150,7 +151,7 @@ impl Default for LoadStepping {
             max_increment: 0.5,
             growth: 1.5,
             cut: 0.5,
-            easy_iterations: 4,
+            easy_iterations: 6,
             lambda_end: 1.0,
             max_steps: 10_000,
             secant_predictor: true,
@@ -181,7 +182,8 @@ pub struct ArcLength {
     pub growth: f64,
     /// Arc-length factor after a failed step. Default 0.5.
     pub cut: f64,
-    /// A step is easy if it converged in at most this many iterations. Default 4.
+    /// A step is easy if it converged in at most this many iterations. Default 6
+    /// (docs/study/static_steps.md).
     pub easy_iterations: usize,
     /// Load scaling ψ of the constraint (1: spherical, 0: cylindrical). Default 1.
     pub psi: f64,
@@ -199,7 +201,7 @@ impl Default for ArcLength {
             max_length: 1.0,
             growth: 1.5,
             cut: 0.5,
-            easy_iterations: 4,
+            easy_iterations: 6,
             psi: 1.0,
             lambda_end: 1.0,
             max_steps: 10_000,

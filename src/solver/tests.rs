@@ -745,7 +745,7 @@ fn params_serde_defaults() {
     let p: NewtonParams = serde_json::from_str(r#"{"line_search": true}"#).unwrap();
     assert!(p.line_search && p.max_iterations == 25);
     let s: LoadStepping = serde_json::from_str(r#"{"lambda_end": 2.0}"#).unwrap();
-    assert_eq!((s.growth, s.cut, s.easy_iterations), (1.5, 0.5, 4));
+    assert_eq!((s.growth, s.cut, s.easy_iterations), (1.5, 0.5, 6));
     let a: ArcLength =
         serde_json::from_str(&serde_json::to_string(&ArcLength::default()).unwrap()).unwrap();
     assert_eq!(a, ArcLength::default());
@@ -824,8 +824,8 @@ fn load_stepping_lands_on_the_end_without_a_sliver_step() {
 // Issue 14 item 2: a cut step grows back.
 
 /// The hardening spring, whose states beyond u = `wall` are refused during the first `refusals`
-/// residual calls (a hard first step that is cut four times), with no step "easy" by the iteration
-/// count (`easy_iterations` 1 while every step takes 2 or more corrections).
+/// residual calls (a hard first step that is cut), with no step "easy" by the iteration count
+/// (`easy_iterations` 0).
 fn cut_then_recover(secant: bool) -> Vec<PathPoint> {
     let mut sys = spring();
     let calls = std::rc::Rc::new(std::cell::Cell::new(0usize));
@@ -837,7 +837,7 @@ fn cut_then_recover(secant: bool) -> Vec<PathPoint> {
     let stepping = LoadStepping {
         initial_increment: 0.1,
         max_increment: 0.1,
-        easy_iterations: 1,
+        easy_iterations: 0,
         secant_predictor: secant,
         ..Default::default()
     };
@@ -855,10 +855,10 @@ fn a_cut_step_grows_back_after_converged_steps() {
         let sizes: Vec<f64> = pts.windows(2).map(|w| w[1].lambda - w[0].lambda).collect();
         // The first step was cut (below 0.01 / 1.5 of λ, the wall at u = 0.01).
         assert!(sizes[0] < 0.02, "{sizes:?}");
-        // No step converged in easy_iterations = 1, yet the size grows back to the initial 0.1
-        // (before the fix it stayed at the cut size: over 100 steps to λ = 1).
+        // No step converged in easy_iterations = 0, yet the size grows back to the initial 0.1
+        // (before the fix it stayed at the cut size, 0.0125 or less: 80 steps or more to λ = 1).
         assert!(
-            pts.iter().skip(1).all(|p| p.iterations > 1),
+            pts.iter().skip(1).all(|p| p.iterations > 0),
             "{:?}",
             pts.iter().map(|p| p.iterations).collect::<Vec<_>>()
         );
