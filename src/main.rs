@@ -277,6 +277,9 @@ enum Study {
         /// Redo the analysis and the tables from a saved static_steps.json instead of running.
         #[arg(long)]
         from: Option<PathBuf>,
+        /// With --from: run these problems again (comma-separated names) and replace their runs.
+        #[arg(long, value_delimiter = ',')]
+        only: Vec<String>,
     },
     /// Compare RKDMS, plain DMS and Bézier over knot offsets and quadrature rules.
     Basis {
@@ -334,8 +337,9 @@ fn main() -> ExitCode {
                     root,
                     threads,
                     from,
+                    only,
                 },
-        } => study_static_steps(quick, json, &out, &root, threads, from),
+        } => study_static_steps(quick, json, &out, &root, threads, from, &only),
         Command::Study {
             what:
                 Study::Basis {
@@ -469,10 +473,17 @@ fn study_static_steps(
     root: &std::path::Path,
     threads: usize,
     from: Option<PathBuf>,
+    only: &[String],
 ) -> rkdms::Result<()> {
     use rkdms::study::static_steps as st;
     let rep = match &from {
+        Some(p) if !only.is_empty() => {
+            st::rerun(root, st::read(p)?, only, &mut |m| eprintln!("{m}"))?
+        }
         Some(p) => st::reanalyse(st::read(p)?),
+        None if !only.is_empty() => {
+            return Err(rkdms::Error::Input("--only needs --from".into()));
+        }
         None => st::run(root, quick, threads.max(1), &mut |m| eprintln!("{m}"))?,
     };
     let command = format!(

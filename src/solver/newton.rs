@@ -139,6 +139,9 @@ pub enum NewtonFailure {
     LineSearch,
     /// Arc length: the constraint has no real root for this correction (discriminant < 0).
     NoArcLengthRoot,
+    /// Arc length: the corrector converged behind the start of the step (the increment points
+    /// backwards along the path, at more than 90° to the previous one).
+    Reversed,
     /// Displacement control: the controlled component does not respond to the load,
     /// `(K⁻¹ f_ref)_j = 0` (a limit point of the controlled component).
     ControlPivot,
@@ -164,6 +167,7 @@ impl fmt::Display for NewtonFailure {
             Self::Load(m) => write!(f, "reference load failed: {m}"),
             Self::LineSearch => write!(f, "line search found no acceptable step"),
             Self::NoArcLengthRoot => write!(f, "arc-length constraint has no real root"),
+            Self::Reversed => write!(f, "arc length converged behind the start of the step"),
             Self::ControlPivot => {
                 write!(f, "controlled component does not respond to the load")
             }

@@ -761,6 +761,20 @@ impl Corrector for ArcCorrector {
                 || monitor.estimate_small();
         }
 
+        // A converged point behind the start (the increment at more than 90° to the previous
+        // one, in the arc-length norm) is the path traced backwards: near a limit point a long
+        // step can converge to the root on the part already followed. Reject it; the cut step
+        // goes on.
+        if let Some(p) = previous {
+            let mut c = ff * (*lambda - lambda0) * p.dlambda;
+            for i in 0..n {
+                c += (u[i] - u0[i]) * p.du[i];
+            }
+            if c < 0.0 {
+                return Err(NewtonFailure::Reversed);
+            }
+        }
+
         // Crossing lambda_end: pull the point onto it.
         let end = self.lambda_end;
         if (lambda0 - end) * (*lambda - end) > 0.0 || *lambda == lambda0 {

@@ -332,6 +332,35 @@ pub fn stops_at_limit_point(s: &Setting) -> bool {
     !jumped
 }
 
+/// Whether arc length with the setting follows the truss's whole snap-through (both limit points,
+/// w increasing at every step) to λ = 1.5 on the remote branch, instead of turning back at a limit
+/// point (the contraction test also rejects such steps, which converge slowly).
+pub fn arc_length_follows_truss(s: &Setting) -> bool {
+    let arc = crate::solver::ArcLength {
+        initial_length: 0.05 * s.initial_factor,
+        max_length: 0.1f64.max(0.05 * s.initial_factor),
+        lambda_end: 1.5,
+        growth: s.growth,
+        easy_iterations: s.easy_iterations,
+        max_steps: 2000,
+        ..Default::default()
+    };
+    let params = crate::solver::NewtonParams {
+        max_contraction: s.max_contraction,
+        ..Default::default()
+    };
+    match arc.run(&mut Truss { k: 1.0 }, &params, |_| {
+        std::ops::ControlFlow::Continue(())
+    }) {
+        Ok(points) => {
+            let forward = points.windows(2).all(|w| w[1].u[0] > w[0].u[0]);
+            let last = &points[points.len() - 1];
+            forward && last.lambda == 1.5 && last.u[0] > TRUSS_H * (1.0 + 1.0 / 3f64.sqrt())
+        }
+        Err(_) => false,
+    }
+}
+
 /// Sets each record's deviation from its problem's median answer (over the converged runs).
 pub fn analyse(records: &mut [Record]) {
     let names: Vec<String> = {
@@ -423,7 +452,7 @@ pub fn choose(records: &[Record], problems: &[Problem], settings: &[Setting]) ->
     let mut best_choice: Option<Choice> = None;
     for s in settings
         .iter()
-        .filter(|s| default_candidate(s) && stops_at_limit_point(s))
+        .filter(|s| default_candidate(s) && stops_at_limit_point(s) && arc_length_follows_truss(s))
     {
         let Some((worst, worst_paper, total)) = score(records, problems, s) else {
             continue;
@@ -444,7 +473,8 @@ pub fn choose(records: &[Record], problems: &[Problem], settings: &[Setting]) ->
                 rule: format!(
                     "the scene's initial step (× 1); load stepping stops at the limit point of \
                      the two-bar truss instead of jumping to its remote branch (the safeguard \
-                     the contraction test is for); valid on every problem (end reached, answer \
+                     the contraction test is for), and arc length follows the truss's whole \
+                     snap-through without turning back; valid on every problem (end reached, answer \
                      within {ANSWER_TOL:e} of the median); then the smallest worst ratio of \
                      factorizations to the problem's best (over all × 1 settings); then the \
                      fewest factorizations in total"
@@ -464,14 +494,61 @@ pub fn run(
 ) -> Result<Report> {
     let problems = problems(quick);
     let settings = settings();
+    let records = run_records(root, &problems, &settings, threads, progress)?;
+    Ok(reanalyse(Report {
+        quick,
+        threads,
+        problems,
+        settings,
+        records,
+        choice: None,
+    }))
+}
+
+/// Runs `only` again (problem names) and replaces their records in `rep` (`--from` with
+/// `--only`).
+pub fn rerun(
+    root: &Path,
+    mut rep: Report,
+    only: &[String],
+    progress: &mut dyn FnMut(&str),
+) -> Result<Report> {
+    let chosen: Vec<Problem> = rep
+        .problems
+        .iter()
+        .filter(|p| only.contains(&p.name))
+        .cloned()
+        .collect();
+    if chosen.len() != only.len() {
+        return Err(Error::Input(format!(
+            "--only {only:?}: the report's problems are {:?}",
+            rep.problems.iter().map(|p| &p.name).collect::<Vec<_>>()
+        )));
+    }
+    let fresh = run_records(root, &chosen, &rep.settings, rep.threads, progress)?;
+    rep.records.retain(|r| !only.contains(&r.problem));
+    rep.records.extend(fresh);
+    let order: Vec<String> = rep.problems.iter().map(|p| p.name.clone()).collect();
+    rep.records
+        .sort_by_key(|r| order.iter().position(|n| *n == r.problem));
+    Ok(reanalyse(rep))
+}
+
+fn run_records(
+    root: &Path,
+    problems: &[Problem],
+    settings: &[Setting],
+    threads: usize,
+    progress: &mut dyn FnMut(&str),
+) -> Result<Vec<Record>> {
     let mut records = Vec::new();
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()
         .map_err(|e| Error::Input(e.to_string()))?;
-    for p in &problems {
+    for p in problems {
         let scene = load_scene(root, p)?;
-        for s in &settings {
+        for s in settings {
             let rec = pool.install(|| run_one(root, p, &scene, s));
             progress(&format!(
                 "{} | {}: {} factorizations, {} iterations, {} steps, {:.2} s{}",
@@ -489,16 +566,7 @@ pub fn run(
             records.push(rec);
         }
     }
-    analyse(&mut records);
-    let choice = choose(&records, &problems, &settings);
-    Ok(Report {
-        quick,
-        threads,
-        problems,
-        settings,
-        records,
-        choice,
-    })
+    Ok(records)
 }
 
 /// The analysis and the choice again, from the records of a saved report (`--from`).
@@ -566,8 +634,14 @@ pub fn markdown(rep: &Report, command: &str) -> String {
             p.name,
             p.scene,
             if p.paper { "yes" } else { "no" },
-            p.mesh
-                .map_or_else(|| "scene's".to_string(), |m| format!("{} x {}", m[0], m[1])),
+            p.mesh.map_or_else(
+                || "scene's".to_string(),
+                |m| if m[1] == 0 {
+                    format!("triangle n = {}", m[0])
+                } else {
+                    format!("{} x {}", m[0], m[1])
+                }
+            ),
             best(&rep.records, &p.name).map_or_else(|| "–".into(), |b| b.to_string()),
             best2.map_or_else(|| "–".into(), |b| b.to_string()),
             dev
@@ -601,8 +675,8 @@ pub fn markdown(rep: &Report, command: &str) -> String {
         }
     }
     let _ = writeln!(md, "## Settings\n");
-    let mut head = "| contraction | growth | easy | initial × | stops at the truss's limit point | worst ratio | worst ratio (paper) | total factorizations |".to_string();
-    let mut sep = "|---|---|---|---|---|---|---|---|".to_string();
+    let mut head = "| contraction | growth | easy | initial × | stops at the truss's limit point | arc length follows the truss | worst ratio | worst ratio (paper) | total factorizations |".to_string();
+    let mut sep = "|---|---|---|---|---|---|---|---|---|".to_string();
     for p in &rep.problems {
         head.push_str(&format!(" {} |", p.name));
         sep.push_str("---|");
@@ -611,9 +685,14 @@ pub fn markdown(rep: &Report, command: &str) -> String {
     for s in &rep.settings {
         let sc = score(&rep.records, &rep.problems, s);
         let mut row = format!(
-            "| {} | {} | {} | {} | {} |",
+            "| {} | {} | {} | {} | {} | {} |",
             fmt_setting_cells(s),
             if stops_at_limit_point(s) {
+                "yes"
+            } else {
+                "**no**"
+            },
+            if arc_length_follows_truss(s) {
                 "yes"
             } else {
                 "**no**"
