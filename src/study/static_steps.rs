@@ -10,10 +10,13 @@
 //! with a hole, is one linear solve) and three smooth large-rotation paths: a cantilever under an
 //! end shear force, a strip rolled by an end moment and a plate lifted at one edge.
 //!
-//! The rule ([`choose`]): among the settings that reach the end of every problem with the common
-//! answer (within [`ANSWER_TOL`] of the median over the settings, relative to the largest probe
-//! displacement), take the one whose worst ratio of factorizations to the problem's best (the
-//! fewest of any valid setting) is smallest; ties go to fewer factorizations in total. The
+//! The rule ([`choose`]): among the settings with the scene's own initial step that keep the
+//! safeguards on the two-bar truss (load stepping stops at its limit point, [`stops_at_limit_point`];
+//! arc length follows its whole snap-through, [`arc_length_follows_truss`]) and reach the end of
+//! every problem with the common answer (within [`ANSWER_TOL`] of the median over the settings,
+//! relative to the largest probe displacement), take the one whose worst ratio of factorizations
+//! to the problem's best (the fewest of any valid setting with the scene's step) is smallest; ties
+//! go to fewer factorizations in total. The
 //! library defaults (`NewtonParams::default().max_contraction`, `LoadStepping::default()` and
 //! `ArcLength::default()` growth and easy_iterations) are the chosen setting;
 //! `tests/static_steps.rs` checks that against `docs/study/static_steps.json`.
