@@ -283,20 +283,6 @@ pub fn fit_exponent(pts: &[(f64, f64)]) -> Option<f64> {
     (sxx > 0.0).then(|| sxy / sxx)
 }
 
-#[cfg(test)]
-mod tests {
-    #[test]
-    fn fit_exponent_recovers_a_power_law() {
-        let pts: Vec<(f64, f64)> = [366.0, 1302.0, 4902.0, 19014.0]
-            .iter()
-            .map(|&d: &f64| (d, 3e-3 * d.powf(1.17)))
-            .collect();
-        let p = super::fit_exponent(&pts).unwrap();
-        assert!((p - 1.17).abs() < 1e-12, "{p}");
-        assert!(super::fit_exponent(&pts[..1]).is_none());
-    }
-}
-
 /// The table `rkdms bench dynamics` prints, then per form the cost per step against the DOFs
 /// and its fitted exponent.
 pub fn format_table(rows: &[BenchRow]) -> String {
@@ -344,4 +330,18 @@ fn table_rows(rows: &[BenchRow]) -> String {
         ));
     }
     s
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn fit_exponent_recovers_a_power_law() {
+        let pts: Vec<(f64, f64)> = [366.0, 1302.0, 4902.0, 19014.0]
+            .iter()
+            .map(|&d: &f64| (d, 3e-3 * d.powf(1.17)))
+            .collect();
+        let p = super::fit_exponent(&pts).unwrap();
+        assert!((p - 1.17).abs() < 1e-12, "{p}");
+        assert!(super::fit_exponent(&pts[..1]).is_none());
+    }
 }
