@@ -576,8 +576,7 @@ impl AssumedMembrane {
         let xr = &self.xref[self.xref_off[t]..self.xref_off[t + 1]];
         gram_moments(mom, n, nm, xt, xr, &mut jac[..np], &mut m);
         if want_k {
-            let mut unused = [0.0; NM];
-            quadratic_moments(mom, n, nm, xt, jac, &mut unused);
+            moment_jacobian(mom, n, nm, xt, jac);
         }
         // Coefficients c = G⁻¹ m.
         let mut coef = [0.0; NM];
@@ -771,15 +770,8 @@ fn packed_symmetric_matvec(s: &[f64], n: usize, x: &[f64], out: &mut [f64]) {
     }
 }
 
-/// m_r = ½ x̃ᵀ M^r x̃ and J_r = M^r x̃ (`jac`, nm × 3n, overwritten) for packed M^r.
-fn quadratic_moments(
-    mom: &[f64],
-    n: usize,
-    nm: usize,
-    xt: &[f64],
-    jac: &mut [f64],
-    m: &mut [f64; NM],
-) {
+/// J_r = M^r x̃ (`jac`, nm × 3n, overwritten) for packed M^r.
+fn moment_jacobian(mom: &[f64], n: usize, nm: usize, xt: &[f64], jac: &mut [f64]) {
     let ndof = 3 * n;
     let np = n * (n + 1) / 2;
     jac[..nm * ndof].iter_mut().for_each(|v| *v = 0.0);
@@ -805,7 +797,6 @@ fn quadratic_moments(
                 }
             }
         }
-        m[r] = 0.5 * (0..ndof).map(|i| xt[i] * jr[i]).sum::<f64>();
     }
 }
 

@@ -124,6 +124,17 @@ pub struct StepCase {
     pub scheme: Scheme,
 }
 
+/// Adaptive steps with the error on the observed points, atol = rtol = `tol`, h ≥ 50 µs.
+fn points_adaptive(tol: f64, h_floor: Option<f64>) -> Adaptive {
+    Adaptive {
+        atol: tol,
+        rtol: tol,
+        h_min: 5e-5,
+        estimate: ErrorEstimate::Points,
+        h_floor,
+    }
+}
+
 impl StepCase {
     fn fixed(rho_inf: f64, step: f64) -> StepCase {
         StepCase {
@@ -152,13 +163,7 @@ impl StepCase {
                 h_max * 1e3,
                 floor_label(h_floor)
             ),
-            adaptive: Some(Adaptive {
-                atol: tol,
-                rtol: tol,
-                h_min: 5e-5,
-                estimate: ErrorEstimate::Points,
-                h_floor,
-            }),
+            adaptive: Some(points_adaptive(tol, h_floor)),
             ..StepCase::energy(h_max)
         }
     }
@@ -170,13 +175,7 @@ impl StepCase {
                 h_max * 1e3,
                 floor_label(h_floor)
             ),
-            adaptive: Some(Adaptive {
-                atol: tol,
-                rtol: tol,
-                h_min: 5e-5,
-                estimate: ErrorEstimate::Points,
-                h_floor,
-            }),
+            adaptive: Some(points_adaptive(tol, h_floor)),
             ..StepCase::fixed(0.9, h_max)
         }
     }
