@@ -22,6 +22,7 @@ use crate::integrator::{DynamicSystem, MatrixCoefficients, Observation};
 use crate::linalg::{Assembler, SpdSolver};
 use crate::scene::common::Body;
 use crate::shell::model::ShellModel;
+use rayon::prelude::*;
 use std::time::{Duration, Instant};
 
 /// A rigid placement `x ↦ R x + t` of a body's reference configuration.
@@ -424,7 +425,9 @@ impl Multibody {
         faer::sparse::SparseColMat::new(sym, vals)
     }
 
-    fn solve_blocks(&mut self, x: &mut [f64]) -> Result<()> {
+    fn solve_blocks(&self, x: &mut [f64]) -> Result<()> {
+        // Sequential: a block solve is tens of µs, less than a loaded machine's thread hand-off
+        // (measured: the parallel version was slower at load 3).
         for b in &self.bodies {
             let s = b
                 .solver
@@ -545,8 +548,10 @@ impl DynamicSystem for Multibody {
     ) -> Result<()> {
         self.schur = None;
         self.form_blocks(q, coef)?;
-        for b in &mut self.bodies {
-            let t1 = Instant::now();
+        // The bodies' blocks are independent: factor them side by side (one body per thread;
+        // faer's numeric Cholesky of a block this small runs on one thread).
+        let t1 = Instant::now();
+        self.bodies.par_iter_mut().try_for_each(|b| -> Result<()> {
             if b.solver.is_none() {
                 b.solver = Some(SpdSolver::new(b.work.matrix().symbolic())?);
             }
@@ -554,19 +559,41 @@ impl DynamicSystem for Multibody {
                 .as_mut()
                 .unwrap()
                 .factorize(b.work.matrix())
-                .map_err(|e| Error::Linalg(format!("body {}: iteration matrix: {e}", b.name)))?;
-            self.times.factorization += t1.elapsed();
-        }
+                .map_err(|e| Error::Linalg(format!("body {}: iteration matrix: {e}", b.name)))
+        })?;
+        self.times.factorization += t1.elapsed();
         let t1 = Instant::now();
         let m = self.rows.len();
-        let mut y = Vec::with_capacity(m);
-        for j in 0..m {
-            let mut col = vec![0.0; self.n];
-            for &(d, w) in &self.rows.rows[j] {
-                col[d] += w;
+        // y_j = A⁻¹ g_j: per body, all rows that touch it in one multi-column solve (a joint
+        // to the ground touches one body; the other body's part of y_j is zero).
+        let mut y = vec![vec![0.0; self.n]; m];
+        let mut block = Vec::new();
+        for b in &self.bodies {
+            let range = b.range();
+            let touching: Vec<usize> = (0..m)
+                .filter(|&j| self.rows.rows[j].iter().any(|&(d, _)| range.contains(&d)))
+                .collect();
+            if touching.is_empty() {
+                continue;
             }
-            self.solve_blocks(&mut col)?;
-            y.push(col);
+            let nb = range.len();
+            block.clear();
+            block.resize(nb * touching.len(), 0.0);
+            for (k, &j) in touching.iter().enumerate() {
+                for &(d, w) in &self.rows.rows[j] {
+                    if range.contains(&d) {
+                        block[k * nb + d - range.start] += w;
+                    }
+                }
+            }
+            let s = b
+                .solver
+                .as_ref()
+                .ok_or_else(|| Error::Linalg("multibody: solve before factorize".into()))?;
+            s.solve_many_in_place(&mut block, touching.len())?;
+            for (k, &j) in touching.iter().enumerate() {
+                y[j][range.clone()].copy_from_slice(&block[k * nb..(k + 1) * nb]);
+            }
         }
         let mut s = nalgebra::DMatrix::<f64>::zeros(m, m);
         for i in 0..m {

@@ -120,6 +120,27 @@ impl SpdSolver {
         Ok(())
     }
 
+    /// Solves `A X = B` in place for `k` right-hand sides stored column by column in `rhs`
+    /// (length `k · dim`): one pass over the factor for all of them.
+    pub fn solve_many_in_place(&self, rhs: &mut [f64], k: usize) -> Result<()> {
+        let n = self.dim();
+        let llt = self.numeric.as_ref().ok_or_else(|| {
+            Error::Linalg(
+                "SpdSolver::solve_many_in_place: no numeric factorization available".into(),
+            )
+        })?;
+        if rhs.len() != n * k {
+            return Err(Error::Linalg(format!(
+                "SpdSolver::solve_many_in_place: rhs has length {}, expected {k} x {n}",
+                rhs.len()
+            )));
+        }
+        if k > 0 {
+            llt.solve_in_place(MatMut::from_column_major_slice_mut(rhs, n, k));
+        }
+        Ok(())
+    }
+
     /// Solves `A x = rhs` and returns `x`.
     pub fn solve(&self, rhs: &[f64]) -> Result<Vec<f64>> {
         let mut x = rhs.to_vec();

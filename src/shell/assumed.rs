@@ -126,7 +126,10 @@ pub struct AssumedMembrane {
     ginv: Vec<[f64; NM * NM]>,
     /// λ(ξ) = L ξ + l per element: rows [L_k0, L_k1, l_k].
     bary: Vec<[[f64; 3]; 3]>,
-    /// Packed upper triangles of M^r, r = 0..nm, of element t from `mom_off[t]`.
+    /// M^r of element t from `mom_off[t]`, interleaved: for each pair a ≤ b of the packed
+    /// upper triangle (row by row) the NM values M^r_ab, r = 0..NM (zero for r ≥ nm), so that
+    /// every kernel below reads one contiguous run of NM per pair and keeps NM independent
+    /// accumulators (the per-moment dot products were latency-bound).
     mom_off: Vec<usize>,
     mom: Vec<f64>,
     /// X̃ = X − X_first of element t's functions, `xref[xref_off[t]..xref_off[t + 1]]` (the
@@ -472,7 +475,12 @@ impl AssumedMembrane {
             let e = e?;
             am.ginv.push(e.ginv);
             am.bary.push(e.bary);
-            am.mom.extend_from_slice(&e.mom);
+            let np = e.mom.len() / nm.max(1);
+            am.mom.reserve(np * NM);
+            for idx in 0..np {
+                am.mom
+                    .extend((0..NM).map(|r| if r < nm { e.mom[r * np + idx] } else { 0.0 }));
+            }
             am.xref.extend_from_slice(&e.xref);
             am.xref_off.push(am.xref.len());
             am.mom_off.push(am.mom.len());
@@ -552,6 +560,45 @@ impl AssumedMembrane {
         ke: Option<&mut [f64]>,
         scratch: &mut Vec<f64>,
     ) -> f64 {
+        #[cfg(target_arch = "x86_64")]
+        if super::jet_kernel::avx2() {
+            // SAFETY: the CPU has AVX2 (checked). Same operations in the same order as the
+            // baseline build (no FMA), so the same bits, 4-wide.
+            return unsafe { self.element_avx2(t, table, refs, mat, x, fe, ke, scratch) };
+        }
+        self.element_impl(t, table, refs, mat, x, fe, ke, scratch)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    #[allow(clippy::too_many_arguments)]
+    fn element_avx2(
+        &self,
+        t: usize,
+        table: &BasisTable,
+        refs: &[RefPoint],
+        mat: &ShellMaterial,
+        x: &[[f64; 3]],
+        fe: Option<&mut [f64]>,
+        ke: Option<&mut [f64]>,
+        scratch: &mut Vec<f64>,
+    ) -> f64 {
+        self.element_impl(t, table, refs, mat, x, fe, ke, scratch)
+    }
+
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn element_impl(
+        &self,
+        t: usize,
+        table: &BasisTable,
+        refs: &[RefPoint],
+        mat: &ShellMaterial,
+        x: &[[f64; 3]],
+        fe: Option<&mut [f64]>,
+        ke: Option<&mut [f64]>,
+        scratch: &mut Vec<f64>,
+    ) -> f64 {
         let nm = self.nm;
         let nodes = &table.elem_nodes[t];
         let n = nodes.len();
@@ -559,24 +606,25 @@ impl AssumedMembrane {
         let np = n * (n + 1) / 2;
         let mom = &self.mom[self.mom_off[t]..self.mom_off[t + 1]];
         let gi = &self.ginv[t];
-        // scratch: x̃ (ndof), J = M x̃ (nm × ndof).
-        scratch.resize(ndof + (nm * ndof).max(np), 0.0);
-        let (xt, jac) = scratch.split_at_mut(ndof);
+        // scratch: x̃ (ndof), then Jᵀ (ndof × NM, J_r = M^r x̃) and D J (ndof × NM).
+        scratch.resize(ndof + 2 * NM * ndof, 0.0);
+        let (xt, rest) = scratch.split_at_mut(ndof);
+        let (jt, djt) = rest.split_at_mut(NM * ndof);
         let o = x[nodes[0] as usize];
         for (a, &node) in nodes.iter().enumerate() {
             for c in 0..3 {
                 xt[3 * a + c] = x[node as usize][c] - o[c];
             }
         }
+        debug_assert_eq!(mom.len(), np * NM);
         // Moments m_r = ½ x̃ᵀ M^r x̃ − ½ X̃ᵀ M^r X̃, formed from ũ = x̃ − X̃ (exactly zero at the
         // reference, no cancellation at small loads). J_r = M^r x̃ only when the tangent needs
         // it: the force alone is (Σ_r μ_r M^r) x̃, cheaper than Jᵀ μ.
-        let mut m = [0.0; NM];
         let want_k = ke.is_some();
         let xr = &self.xref[self.xref_off[t]..self.xref_off[t + 1]];
-        gram_moments(mom, n, nm, xt, xr, &mut jac[..np], &mut m);
+        let m = gram_moments(mom, n, xt, xr);
         if want_k {
-            moment_jacobian(mom, n, nm, xt, jac);
+            moment_jacobian(mom, n, xt, jt);
         }
         // Coefficients c = G⁻¹ m.
         let mut coef = [0.0; NM];
@@ -638,58 +686,46 @@ impl AssumedMembrane {
         }
         let Some(ke) = ke else {
             if let Some(fe) = fe {
-                // f = M̄ x̃ with M̄ = Σ_r μ_r M^r (packed, in the scratch behind x̃).
-                let mbar = &mut jac[..np];
-                mbar.iter_mut().for_each(|v| *v = 0.0);
-                for r in 0..nm {
-                    let mr = &mom[r * np..(r + 1) * np];
-                    for (v, w) in mbar.iter_mut().zip(mr) {
-                        *v += mu[r] * w;
-                    }
-                }
-                packed_symmetric_matvec(mbar, n, xt, fe);
+                // f = M̄ x̃ with M̄ = Σ_r μ_r M^r.
+                weighted_moment_matvec(mom, n, &mu, xt, fe);
             }
             return energy;
         };
         if let Some(fe) = fe {
-            for r in 0..nm {
-                let jr = &jac[r * ndof..(r + 1) * ndof];
-                for (f, j) in fe.iter_mut().zip(jr) {
-                    *f += mu[r] * j;
-                }
+            for (f, jc) in fe.iter_mut().zip(jt.chunks_exact(NM)) {
+                *f += dot_nm(&mu, jc);
             }
         }
         // Geometric part Σ_r μ_r M^r ⊗ I₃.
-        let mut idx = 0;
-        for a in 0..n {
-            for b in a..n {
-                let v: f64 = (0..nm).map(|r| mu[r] * mom[r * np + idx]).sum();
-                idx += 1;
-                if v == 0.0 {
-                    continue;
-                }
-                for c in 0..3 {
-                    ke[(3 * a + c) * ndof + 3 * b + c] += v;
-                    if a != b {
-                        ke[(3 * b + c) * ndof + 3 * a + c] += v;
-                    }
+        for (idx, (a, b)) in PackedPairs::new(n).enumerate() {
+            let v = dot_nm(&mu, &mom[idx * NM..idx * NM + NM]);
+            if v == 0.0 {
+                continue;
+            }
+            for c in 0..3 {
+                ke[(3 * a + c) * ndof + 3 * b + c] += v;
+                if a != b {
+                    ke[(3 * b + c) * ndof + 3 * a + c] += v;
                 }
             }
         }
-        // Material part Jᵀ D J (symmetric: the upper triangle, then mirrored).
-        scratch.resize(ndof + 2 * nm * ndof, 0.0);
-        let (head, dj) = scratch.split_at_mut(ndof + nm * ndof);
-        let jac = &head[ndof..];
+        // Material part Jᵀ D J (symmetric: the upper triangle, then mirrored). D at stride NM,
+        // zero beyond nm, so every product is a fixed-length NM dot product.
+        let mut dd = [0.0; NM * NM];
         for r in 0..nm {
-            for col in 0..ndof {
-                dj[r * ndof + col] = (0..nm).map(|k| d[r * nm + k] * jac[k * ndof + col]).sum();
+            for k in 0..nm {
+                dd[r * NM + k] = d[r * nm + k];
+            }
+        }
+        for (jc, dc) in jt.chunks_exact(NM).zip(djt.chunks_exact_mut(NM)) {
+            for r in 0..NM {
+                dc[r] = dot_nm(&dd[r * NM..r * NM + NM], jc);
             }
         }
         for a in 0..ndof {
+            let ja = &jt[a * NM..a * NM + NM];
             for col in a..ndof {
-                let v: f64 = (0..nm)
-                    .map(|r| jac[r * ndof + a] * dj[r * ndof + col])
-                    .sum();
+                let v = dot_nm(ja, &djt[col * NM..col * NM + NM]);
                 ke[a * ndof + col] += v;
                 if col != a {
                     ke[col * ndof + a] += v;
@@ -712,52 +748,83 @@ impl AssumedMembrane {
     }
 }
 
-/// m_r = ½ (x̃ᵀ M^r x̃ − X̃ᵀ M^r X̃) for packed M^r from the change of the Gram matrix,
-/// x̃_a·x̃_b − X̃_a·X̃_b = ũ_a·X̃_b + X̃_a·ũ_b + ũ_a·ũ_b with ũ = x̃ − X̃ (`gram`, packed,
-/// overwritten; off-diagonal entries doubled so that each moment is one dot product).
-fn gram_moments(
-    mom: &[f64],
-    n: usize,
-    nm: usize,
-    xt: &[f64],
-    xr: &[f64],
-    gram: &mut [f64],
-    m: &mut [f64; NM],
-) {
-    let np = n * (n + 1) / 2;
-    let mut idx = 0;
-    for a in 0..n {
-        let (xa, ra) = (&xt[3 * a..3 * a + 3], &xr[3 * a..3 * a + 3]);
-        let ua = [xa[0] - ra[0], xa[1] - ra[1], xa[2] - ra[2]];
-        for b in a..n {
-            let (xb, rb) = (&xt[3 * b..3 * b + 3], &xr[3 * b..3 * b + 3]);
-            let ub = [xb[0] - rb[0], xb[1] - rb[1], xb[2] - rb[2]];
-            let mut g = 0.0;
-            for c in 0..3 {
-                g += ua[c] * rb[c] + ra[c] * ub[c] + ua[c] * ub[c];
-            }
-            gram[idx] = if a == b { g } else { 2.0 * g };
-            idx += 1;
-        }
+/// Σ_r a_r b_r over the NM slots (fixed length: unrolled, independent lanes).
+#[inline(always)]
+fn dot_nm(a: &[f64], b: &[f64]) -> f64 {
+    let (a, b) = (&a[..NM], &b[..NM]);
+    let mut s = 0.0;
+    for r in 0..NM {
+        s += a[r] * b[r];
     }
-    for r in 0..nm {
-        let mr = &mom[r * np..(r + 1) * np];
-        m[r] = 0.5 * mr.iter().zip(&gram[..np]).map(|(w, g)| w * g).sum::<f64>();
+    s
+}
+
+/// The pairs (a, b), a ≤ b, of the packed upper triangle of an n × n matrix, row by row.
+struct PackedPairs {
+    n: usize,
+    a: usize,
+    b: usize,
+}
+
+impl PackedPairs {
+    fn new(n: usize) -> Self {
+        PackedPairs { n, a: 0, b: 0 }
     }
 }
 
-/// out += S x for a symmetric S of n × n blocks s_ab I₃ stored packed (upper, row by row).
-fn packed_symmetric_matvec(s: &[f64], n: usize, x: &[f64], out: &mut [f64]) {
+impl Iterator for PackedPairs {
+    type Item = (usize, usize);
+    #[inline]
+    fn next(&mut self) -> Option<(usize, usize)> {
+        if self.a >= self.n {
+            return None;
+        }
+        let item = (self.a, self.b);
+        self.b += 1;
+        if self.b == self.n {
+            self.a += 1;
+            self.b = self.a;
+        }
+        Some(item)
+    }
+}
+
+/// m_r = ½ (x̃ᵀ M^r x̃ − X̃ᵀ M^r X̃) for interleaved M^r from the change of the Gram matrix,
+/// x̃_a·x̃_b − X̃_a·X̃_b = ũ_a·X̃_b + X̃_a·ũ_b + ũ_a·ũ_b with ũ = x̃ − X̃ (off-diagonal pairs
+/// count twice).
+#[inline(always)]
+fn gram_moments(mom: &[f64], n: usize, xt: &[f64], xr: &[f64]) -> [f64; NM] {
+    let mut m = [0.0; NM];
+    for (idx, (a, b)) in PackedPairs::new(n).enumerate() {
+        let (xa, ra) = (&xt[3 * a..3 * a + 3], &xr[3 * a..3 * a + 3]);
+        let (xb, rb) = (&xt[3 * b..3 * b + 3], &xr[3 * b..3 * b + 3]);
+        let mut g = 0.0;
+        for c in 0..3 {
+            let (ua, ub) = (xa[c] - ra[c], xb[c] - rb[c]);
+            g += ua * rb[c] + ra[c] * ub + ua * ub;
+        }
+        let g = if a == b { 0.5 * g } else { g };
+        let mr = &mom[idx * NM..idx * NM + NM];
+        for r in 0..NM {
+            m[r] += mr[r] * g;
+        }
+    }
+    m
+}
+
+/// out += (Σ_r μ_r M^r ⊗ I₃) x for interleaved M^r.
+#[inline(always)]
+fn weighted_moment_matvec(mom: &[f64], n: usize, mu: &[f64; NM], x: &[f64], out: &mut [f64]) {
     let mut idx = 0;
     for a in 0..n {
         let mut acc = [0.0; 3];
-        let d = s[idx];
+        let d = dot_nm(mu, &mom[idx * NM..idx * NM + NM]);
         idx += 1;
         for c in 0..3 {
             acc[c] += d * x[3 * a + c];
         }
         for b in a + 1..n {
-            let v = s[idx];
+            let v = dot_nm(mu, &mom[idx * NM..idx * NM + NM]);
             idx += 1;
             for c in 0..3 {
                 acc[c] += v * x[3 * b + c];
@@ -770,30 +837,22 @@ fn packed_symmetric_matvec(s: &[f64], n: usize, x: &[f64], out: &mut [f64]) {
     }
 }
 
-/// J_r = M^r x̃ (`jac`, nm × 3n, overwritten) for packed M^r.
-fn moment_jacobian(mom: &[f64], n: usize, nm: usize, xt: &[f64], jac: &mut [f64]) {
-    let ndof = 3 * n;
-    let np = n * (n + 1) / 2;
-    jac[..nm * ndof].iter_mut().for_each(|v| *v = 0.0);
-    for r in 0..nm {
-        let mr = &mom[r * np..(r + 1) * np];
-        let jr = &mut jac[r * ndof..(r + 1) * ndof];
-        let mut idx = 0;
-        for a in 0..n {
-            let d = mr[idx];
-            idx += 1;
-            for c in 0..3 {
-                jr[3 * a + c] += d * xt[3 * a + c];
+/// Jᵀ (`jt`, 3n × NM, overwritten): J_r = M^r x̃ for interleaved M^r.
+#[inline(always)]
+fn moment_jacobian(mom: &[f64], n: usize, xt: &[f64], jt: &mut [f64]) {
+    jt[..3 * n * NM].iter_mut().for_each(|v| *v = 0.0);
+    for (idx, (a, b)) in PackedPairs::new(n).enumerate() {
+        let mr = &mom[idx * NM..idx * NM + NM];
+        for c in 0..3 {
+            let (xa, xb) = (xt[3 * a + c], xt[3 * b + c]);
+            let ra = &mut jt[(3 * a + c) * NM..(3 * a + c) * NM + NM];
+            for r in 0..NM {
+                ra[r] += mr[r] * xb;
             }
-            for b in a + 1..n {
-                let v = mr[idx];
-                idx += 1;
-                if v == 0.0 {
-                    continue;
-                }
-                for c in 0..3 {
-                    jr[3 * a + c] += v * xt[3 * b + c];
-                    jr[3 * b + c] += v * xt[3 * a + c];
+            if a != b {
+                let rb = &mut jt[(3 * b + c) * NM..(3 * b + c) * NM + NM];
+                for r in 0..NM {
+                    rb[r] += mr[r] * xa;
                 }
             }
         }

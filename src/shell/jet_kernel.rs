@@ -298,7 +298,7 @@ impl PointForms {
 /// builds do the same operations in the same order, so they give the same bits. The
 /// environment variable `RKDMS_NO_AVX2` (any value) forces the baseline, to time the two.
 #[inline]
-fn avx2() -> bool {
+pub(crate) fn avx2() -> bool {
     #[cfg(target_arch = "x86_64")]
     {
         static USE: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
