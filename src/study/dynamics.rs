@@ -218,6 +218,16 @@ pub const STEPS_ERROR_HORIZON: f64 = 0.6;
 /// Acceptance of issue 13: max |E − E0| / (m g R) over the run, and the z_D error (m).
 pub const STEPS_MAX_DRIFT: f64 = 1e-2;
 pub const STEPS_MAX_ERROR_Z_D: f64 = 5e-3;
+/// Fixed-step settings may split at most this fraction of their steps (one in 200: with the
+/// projected curvature the 1 ms step splits 2 of 2000 steps in the violent phase after 1 s).
+pub const STEPS_MAX_SPLIT: f64 = 5e-3;
+
+/// Fraction of the nominal steps t_reached / h of a fixed-step run that were split (each split
+/// adds one step to the count).
+pub fn split_fraction(r: &StepsRecord) -> f64 {
+    let nominal = (r.run.t_reached / r.case.step).round().max(1.0);
+    (r.run.steps as f64 - nominal).max(0.0) / nominal
+}
 
 /// Residual evaluations of a run (one per Newton iteration, plus one per step for the
 /// energy-conserving scheme's ∇Π_n): the deterministic measure of work of the choice.
@@ -235,10 +245,11 @@ pub fn residual_evaluations(r: &StepsRecord) -> usize {
 
 /// The default integrator setting from the evidence: among the cases with the library's
 /// default Newton options that ran to the end with energy drift below [`STEPS_MAX_DRIFT`]
-/// and z_D error at most [`STEPS_MAX_ERROR_Z_D`], and, for fixed steps, took exactly
-/// t_end / h steps (no Newton failure made `Simulation` split a step: the iterations of a
-/// failed attempt are not counted, and a real-time master cannot budget such a setting), the
-/// one with the fewest [`residual_evaluations`]. None if no case passes.
+/// and z_D error at most [`STEPS_MAX_ERROR_Z_D`], and, for fixed steps, split at most
+/// [`STEPS_MAX_SPLIT`] of their steps (a Newton failure makes `Simulation` halve a step; the
+/// failed attempt's iterations are counted in [`residual_evaluations`], but a real-time master
+/// budgets per step, so a setting that only runs by splitting is out), the one with the
+/// fewest [`residual_evaluations`]. None if no case passes.
 pub fn choose_step_case(records: &[StepsRecord]) -> Option<&StepsRecord> {
     records
         .iter()
@@ -249,8 +260,7 @@ pub fn choose_step_case(records: &[StepsRecord]) -> Option<&StepsRecord> {
                 && r.case.scale == ToleranceScale::default()
                 && r.run.max_energy_drift_rel < STEPS_MAX_DRIFT
                 && r.error_z_d.is_some_and(|e| e <= STEPS_MAX_ERROR_Z_D)
-                && (r.case.adaptive.is_some()
-                    || r.run.steps == (r.run.t_reached / r.case.step).round() as usize)
+                && (r.case.adaptive.is_some() || split_fraction(r) <= STEPS_MAX_SPLIT)
         })
         .min_by_key(|r| residual_evaluations(r))
 }
@@ -369,6 +379,10 @@ pub struct StudyReport {
     pub steps: Vec<StepsRecord>,
     #[serde(default)]
     pub steps_t_end: f64,
+    /// Quadrature and membrane strain of the scene's bodies in the `steps` runs (the other
+    /// sections may have been run on an earlier scene; their tables say nothing about it).
+    #[serde(default)]
+    pub steps_rule: String,
 }
 
 /// Mass properties of one discrete octant against the closed forms (benchmarks §5).
@@ -650,6 +664,7 @@ pub fn run(
         mass: Vec::new(),
         steps: Vec::new(),
         steps_t_end: o.steps_t_end,
+        steps_rule: String::new(),
     });
     let rho = scene.integrator.rho_inf;
     if on("grid") {
@@ -761,6 +776,19 @@ pub fn run(
     if on("steps") {
         rep.steps = steps_section(scene, base, o, &say)?;
         rep.steps_t_end = o.steps_t_end;
+        rep.steps_rule = scene
+            .bodies
+            .iter()
+            .map(|b| {
+                format!(
+                    "{} quadrature `{}`, membrane strain `{}`",
+                    b.name,
+                    b.basis.quadrature.as_deref().unwrap_or("default"),
+                    b.basis.membrane_strain
+                )
+            })
+            .collect::<Vec<_>>()
+            .join("; ");
     }
     if on("spectrum") {
         let predict: Vec<(f64, f64)> = o
@@ -1091,8 +1119,13 @@ pub fn write(report: &StudyReport, out: &Path) -> Result<()> {
     }
     if !report.steps.is_empty() {
         md.push_str(&format!(
-            "\n## Integrator settings (scene mesh, {} s): work-precision\n\nEach run from `rkdms study dynamics --only steps`, one after the other in one process (wall times comparable within this table only). z_D error: max |z_D − z_D,ref| for t ≤ {STEPS_ERROR_HORIZON} s against the reference row. Charts against wall time: `dynamics.steps_energy.svg`, `dynamics.steps_z_d.svg`; against residual evaluations (counted by the model, failed and rejected attempts included): `dynamics.steps_energy_work.svg` (2 s), `dynamics.steps_z_d_work.svg` (to 0.6 s). h range: smallest and largest mean step over the 8 ms sampling windows.\n\n| setting | steps | Newton/step | residual evaluations | to 0.6 s | wall (s) | to 0.6 s | h range (ms) | max drift/(mgR) | E(t_end)−E(0) | max |Φ| (m) | z_D error (m) | failure |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
-            report.steps_t_end
+            "\n## Integrator settings (scene mesh, {} s): work-precision\n\nScene bodies: {}.\n\nEach run from `rkdms study dynamics --only steps`, one after the other in one process (wall times comparable within this table only). z_D error: max |z_D − z_D,ref| for t ≤ {STEPS_ERROR_HORIZON} s against the reference row. Charts against wall time: `dynamics.steps_energy.svg`, `dynamics.steps_z_d.svg`; against residual evaluations (counted by the model, failed and rejected attempts included): `dynamics.steps_energy_work.svg` (2 s), `dynamics.steps_z_d_work.svg` (to 0.6 s). h range: smallest and largest mean step over the 8 ms sampling windows.\n\n| setting | steps | Newton/step | residual evaluations | to 0.6 s | wall (s) | to 0.6 s | h range (ms) | max drift/(mgR) | E(t_end)−E(0) | max |Φ| (m) | z_D error (m) | failure |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
+            report.steps_t_end,
+            if report.steps_rule.is_empty() {
+                "not recorded (the run predates the record; the scene's paper rule then)"
+            } else {
+                &report.steps_rule
+            }
         ));
         for r in &report.steps {
             md.push_str(&format!(
@@ -1121,7 +1154,7 @@ pub fn write(report: &StudyReport, out: &Path) -> Result<()> {
         }
         md.push_str(&match choose_step_case(&report.steps) {
             Some(c) => format!(
-                "\nChosen for the scene (`choose_step_case`: drift < {STEPS_MAX_DRIFT:e}, z_D error ≤ {STEPS_MAX_ERROR_Z_D:e} m, no split steps, fewest residual evaluations): **{}**.\n",
+                "\nChosen for the scene (`choose_step_case`: drift < {STEPS_MAX_DRIFT:e}, z_D error ≤ {STEPS_MAX_ERROR_Z_D:e} m, at most {STEPS_MAX_SPLIT:e} of the fixed steps split, fewest residual evaluations): **{}**.\n",
                 c.case.label
             ),
             None => format!(
