@@ -60,12 +60,15 @@ def test_zip_layout(fmu_path, md):
             assert not stat.S_ISLNK(i.external_attr >> 16), "symlink"
 
 
-def test_exactly_34_exports_and_glibc_floor(unzipped, md):
+def test_exactly_34_fmi2_and_74_fmi3_exports_and_glibc_floor(unzipped, md):
+    # One library serves the FMI 2.0 and the FMI 3.0 FMU: the 34 fmi2 and the 75 fmi3
+    # functions, nothing else.
     so = os.path.join(unzipped, "binaries", "linux64", md.coSimulation.modelIdentifier + ".so")
     nm = subprocess.run(["nm", "-D", "--defined-only", so], capture_output=True, text=True, check=True).stdout
     text_syms = [l.split()[-1] for l in nm.splitlines() if " T " in l]
     assert len([s for s in text_syms if s.startswith("fmi2")]) == 34
-    assert [s for s in text_syms if not s.startswith("fmi2")] == []
+    assert len([s for s in text_syms if s.startswith("fmi3")]) == 75
+    assert [s for s in text_syms if not s.startswith(("fmi2", "fmi3"))] == []
     od = subprocess.run(["objdump", "-T", so], capture_output=True, text=True, check=True).stdout
     import re
     vers = sorted({tuple(int(x) for x in v.split(".")) for v in re.findall(r"GLIBC_([0-9.]+)", od)})

@@ -38,7 +38,9 @@ chmod +x target/venv/lib/python3*/site-packages/ecospy/binaries/{ecos,proxyfmu} 
 export RKDMS_REQUIRE_FMI_TOOLS=1   # tests/fmi_c.rs must not skip here, nor any python_tests test (conftest.py)
 cargo test --release 2>&1
 
-# The FMU from the release build, then the masters.
+# The FMI 2.0 and FMI 3.0 FMUs from the release build, then the masters.
 cargo build --release 2>&1
 target/release/rkdms fmu --out target/fmu/rkdms.fmu
-RKDMS_FMU="$PWD/target/fmu/rkdms.fmu" target/venv/bin/python -m pytest -q -p no:cacheprovider python_tests 2>&1
+target/release/rkdms fmu --fmi 3 --out target/fmu/rkdms_fmi3.fmu
+RKDMS_FMU="$PWD/target/fmu/rkdms.fmu" RKDMS_FMU3="$PWD/target/fmu/rkdms_fmi3.fmu" \
+  target/venv/bin/python -m pytest -q -p no:cacheprovider python_tests 2>&1

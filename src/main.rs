@@ -80,9 +80,14 @@ enum Command {
         #[arg(long, default_value = "exact")]
         membrane_strain: String,
     },
-    /// Write the FMI 2.0 co-simulation FMU (.fmu) from the release cdylib.
+    /// Write the co-simulation FMU (.fmu) from the release cdylib: FMI 2.0 by default, FMI 3.0
+    /// with --fmi 3 (one FMU per call; the library inside exports both APIs).
     Fmu {
-        /// Output file (default: target/fmu/rkdms.fmu).
+        /// FMI version of the FMU: 2 (default) or 3.
+        #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u8).range(2..=3))]
+        fmi: u8,
+        /// Output file (default: target/fmu/rkdms.fmu for FMI 2.0, target/fmu/rkdms_fmi3.fmu
+        /// for FMI 3.0).
         #[arg(long)]
         out: Option<PathBuf>,
         /// The cdylib to package (default: librkdms.so beside this executable).
@@ -396,11 +401,12 @@ fn main() -> ExitCode {
                 },
         } => bench_fmu(h, steps, reps, &scene),
         Command::Fmu {
+            fmi,
             out,
             library,
             root,
             keep_debug,
-        } => write_fmu(out, library, &root, keep_debug),
+        } => write_fmu(fmi, out, library, &root, keep_debug),
         Command::Bench {
             what:
                 Bench::Dynamics {
@@ -824,6 +830,7 @@ fn bench_shell(
 }
 
 fn write_fmu(
+    fmi: u8,
     out: Option<PathBuf>,
     library: Option<PathBuf>,
     root: &std::path::Path,
@@ -832,6 +839,7 @@ fn write_fmu(
     use rkdms::fmi::package::{PackageInputs, write_fmu};
     let mut inputs = PackageInputs::from_repo(root);
     inputs.keep_debug = keep_debug;
+    inputs.fmi_version = fmi;
     inputs.library = match library {
         Some(l) => l,
         None => std::env::current_exe()
@@ -839,7 +847,13 @@ fn write_fmu(
             .and_then(|e| e.parent().map(|d| d.join("librkdms.so")))
             .unwrap_or(inputs.library),
     };
-    let out = out.unwrap_or_else(|| root.join("target/fmu/rkdms.fmu"));
+    let out = out.unwrap_or_else(|| {
+        root.join(if fmi == 3 {
+            "target/fmu/rkdms_fmi3.fmu"
+        } else {
+            "target/fmu/rkdms.fmu"
+        })
+    });
     let entries = write_fmu(&inputs, &out)?;
     println!(
         "wrote {} ({} from {})",

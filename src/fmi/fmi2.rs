@@ -19,7 +19,7 @@ use super::variables;
 use std::ffi::CStr;
 use std::panic::{AssertUnwindSafe, catch_unwind};
 
-fn panic_text(p: &(dyn std::any::Any + Send)) -> String {
+pub(super) fn panic_text(p: &(dyn std::any::Any + Send)) -> String {
     if let Some(s) = p.downcast_ref::<&str>() {
         s.to_string()
     } else if let Some(s) = p.downcast_ref::<String>() {
@@ -30,7 +30,7 @@ fn panic_text(p: &(dyn std::any::Any + Send)) -> String {
 }
 
 /// Resolves the component pointer; None for NULL or a pointer that is not a live instance.
-unsafe fn instance<'a>(c: fmi2Component) -> Option<&'a mut Instance> {
+pub(super) unsafe fn instance<'a>(c: fmi2Component) -> Option<&'a mut Instance> {
     if c.is_null() {
         return None;
     }
@@ -49,6 +49,17 @@ fn guarded(
     let Some(inst) = (unsafe { instance(c) }) else {
         return fmi2Error;
     };
+    if inst.api != "fmi2" {
+        inst.log.log(
+            fmi2Error,
+            logging::ERROR,
+            &format!(
+                "{}: the instance was made by fmi3InstantiateCoSimulation",
+                c_name(f)
+            ),
+        );
+        return fmi2Error;
+    }
     if !allowed(f, inst.state) {
         inst.log.log(
             fmi2Error,
@@ -61,7 +72,7 @@ fn guarded(
         );
         return fmi2Error;
     }
-    if inst.log.logging_on {
+    if inst.log.events_on() {
         inst.log.log(fmi2OK, logging::EVENTS, &c_name(f));
     }
     match catch_unwind(AssertUnwindSafe(|| body(&mut *inst))) {
@@ -90,7 +101,7 @@ fn guarded(
 }
 
 /// A slice from a C array; a NULL array is accepted only when n = 0.
-unsafe fn slice<'a, T>(p: *const T, n: usize, what: &str) -> Result<&'a [T], Fail> {
+pub(super) unsafe fn slice<'a, T>(p: *const T, n: usize, what: &str) -> Result<&'a [T], Fail> {
     if n == 0 {
         return Ok(&[]);
     }
@@ -101,7 +112,11 @@ unsafe fn slice<'a, T>(p: *const T, n: usize, what: &str) -> Result<&'a [T], Fai
     Ok(unsafe { std::slice::from_raw_parts(p, n) })
 }
 
-unsafe fn slice_mut<'a, T>(p: *mut T, n: usize, what: &str) -> Result<&'a mut [T], Fail> {
+pub(super) unsafe fn slice_mut<'a, T>(
+    p: *mut T,
+    n: usize,
+    what: &str,
+) -> Result<&'a mut [T], Fail> {
     if n == 0 {
         return Ok(&mut []);
     }
@@ -112,7 +127,7 @@ unsafe fn slice_mut<'a, T>(p: *mut T, n: usize, what: &str) -> Result<&'a mut [T
     Ok(unsafe { std::slice::from_raw_parts_mut(p, n) })
 }
 
-unsafe fn string(p: fmi2String, what: &str) -> Result<String, Fail> {
+pub(super) unsafe fn string(p: fmi2String, what: &str) -> Result<String, Fail> {
     if p.is_null() {
         return Err(Fail::Arg(format!("{what} is NULL")));
     }
@@ -120,7 +135,7 @@ unsafe fn string(p: fmi2String, what: &str) -> Result<String, Fail> {
     Ok(unsafe { CStr::from_ptr(p) }.to_string_lossy().into_owned())
 }
 
-unsafe fn snapshot<'a>(p: fmi2FMUstate) -> Result<&'a mut Snapshot, Fail> {
+pub(super) unsafe fn snapshot<'a>(p: fmi2FMUstate) -> Result<&'a mut Snapshot, Fail> {
     if p.is_null() {
         return Err(Fail::Arg("FMUstate is NULL".into()));
     }
@@ -256,7 +271,7 @@ pub extern "C" fn fmi2FreeInstance(c: fmi2Component) {
         let Some(inst) = (unsafe { instance(c) }) else {
             return;
         };
-        if !allowed(Func::FreeInstance, inst.state) {
+        if inst.api != "fmi2" || !allowed(Func::FreeInstance, inst.state) {
             inst.log.log(
                 fmi2Error,
                 logging::ERROR,

@@ -1,4 +1,5 @@
-//! A minimal in-process master over the exported functions (used by tests and
+//! A minimal in-process master over the exported FMI 2.0 ([`Host`]) and FMI 3.0 ([`Host3`])
+//! functions (used by tests and
 //! `rkdms bench fmu`). Its logger collects messages.
 //!
 //! Stable Rust cannot define a C-variadic function, so the logger is a six-argument
@@ -141,5 +142,152 @@ impl Host {
 impl Drop for Host {
     fn drop(&mut self) {
         fmi2FreeInstance(self.c);
+    }
+}
+
+// ---------------------------------------------------------------- FMI 3.0
+
+use super::fmi3::*;
+use super::types3::*;
+
+unsafe extern "C" fn collect3(
+    env: fmi3InstanceEnvironment,
+    status: fmi3Status,
+    category: fmi3String,
+    message: fmi3String,
+) {
+    let s = |p: *const c_char| {
+        if p.is_null() {
+            String::new()
+        } else {
+            unsafe { CStr::from_ptr(p) }.to_string_lossy().into_owned()
+        }
+    };
+    if let Some(m) = unsafe { (env as *const Messages).as_ref() } {
+        m.lock().unwrap().push((status, s(category), s(message)));
+    }
+}
+
+/// What `fmi3DoStep` returned through its pointers.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct StepFlags {
+    pub event_handling_needed: bool,
+    pub terminate_simulation: bool,
+    pub early_return: bool,
+    pub last_successful_time: f64,
+}
+
+/// One FMI 3.0 instance driven from Rust (its logger collects messages; all categories on
+/// when `logging_on`).
+pub struct Host3 {
+    pub c: fmi3Instance,
+    pub messages: Box<Messages>,
+}
+
+// SAFETY: as for Host.
+unsafe impl Send for Host3 {}
+
+impl Host3 {
+    /// Instantiates for co-simulation with the given token and resource directory; Err with
+    /// the logged messages if the FMU refused.
+    pub fn new(
+        name: &str,
+        token: &str,
+        resources: &str,
+        logging_on: bool,
+    ) -> Result<Host3, String> {
+        let messages: Box<Messages> = Box::new(Mutex::new(Vec::new()));
+        let (n, t, r) = (
+            CString::new(name).unwrap(),
+            CString::new(token).unwrap(),
+            CString::new(resources).unwrap(),
+        );
+        let c = fmi3InstantiateCoSimulation(
+            n.as_ptr(),
+            t.as_ptr(),
+            r.as_ptr(),
+            false,
+            logging_on,
+            false,
+            false,
+            std::ptr::null(),
+            0,
+            &*messages as *const Messages as *mut _,
+            Some(collect3),
+            None,
+        );
+        if c.is_null() {
+            let m = messages.lock().unwrap();
+            return Err(m.iter().map(|(_, _, t)| format!("{t}\n")).collect());
+        }
+        Ok(Host3 { c, messages })
+    }
+
+    pub fn set_f64(&mut self, vr: &[u32], v: &[f64]) -> fmi3Status {
+        fmi3SetFloat64(self.c, vr.as_ptr(), vr.len(), v.as_ptr(), v.len())
+    }
+    pub fn set_i32(&mut self, vr: &[u32], v: &[i32]) -> fmi3Status {
+        fmi3SetInt32(self.c, vr.as_ptr(), vr.len(), v.as_ptr(), v.len())
+    }
+    pub fn set_string(&mut self, vr: u32, v: &str) -> fmi3Status {
+        let s = CString::new(v).unwrap();
+        let p = s.as_ptr();
+        fmi3SetString(self.c, &vr, 1, &p, 1)
+    }
+    /// Gets `n_values` Float64 values of the value references (arrays count 3).
+    pub fn get_f64(&mut self, vr: &[u32], n_values: usize) -> (fmi3Status, Vec<f64>) {
+        let mut out = vec![f64::NAN; n_values];
+        let s = fmi3GetFloat64(self.c, vr.as_ptr(), vr.len(), out.as_mut_ptr(), n_values);
+        (s, out)
+    }
+    pub fn get_i32(&mut self, vr: &[u32]) -> (fmi3Status, Vec<i32>) {
+        let mut out = vec![i32::MIN; vr.len()];
+        let s = fmi3GetInt32(self.c, vr.as_ptr(), vr.len(), out.as_mut_ptr(), vr.len());
+        (s, out)
+    }
+    /// Enter (with start and stop time) and exit initialization mode.
+    pub fn initialize(&mut self, start: f64, stop: Option<f64>) -> fmi3Status {
+        let s = fmi3EnterInitializationMode(
+            self.c,
+            false,
+            0.0,
+            start,
+            stop.is_some(),
+            stop.unwrap_or(0.0),
+        );
+        if s != fmi3OK {
+            return s;
+        }
+        fmi3ExitInitializationMode(self.c)
+    }
+    pub fn do_step(&mut self, t: f64, h: f64) -> (fmi3Status, StepFlags) {
+        let mut f = StepFlags {
+            event_handling_needed: true,
+            terminate_simulation: true,
+            early_return: true,
+            last_successful_time: f64::NAN,
+        };
+        let s = fmi3DoStep(
+            self.c,
+            t,
+            h,
+            true,
+            &mut f.event_handling_needed,
+            &mut f.terminate_simulation,
+            &mut f.early_return,
+            &mut f.last_successful_time,
+        );
+        (s, f)
+    }
+    /// Text of all messages so far.
+    pub fn log_text(&self) -> String {
+        let m = self.messages.lock().unwrap();
+        m.iter().map(|(_, c, t)| format!("[{c}] {t}\n")).collect()
+    }
+}
+
+impl Drop for Host3 {
+    fn drop(&mut self) {
+        fmi3FreeInstance(self.c);
     }
 }

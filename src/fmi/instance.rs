@@ -137,6 +137,8 @@ pub struct Snapshot {
 
 pub struct Instance {
     pub magic: u64,
+    /// "fmi2" or "fmi3": the prefix of the function names in messages.
+    pub api: &'static str,
     pub log: LogSink,
     pub state: State,
     pub guid: String,
@@ -189,16 +191,37 @@ fn close(a: f64, b: f64) -> bool {
 }
 
 impl Instance {
+    /// An FMI 2 instance; `resource_location` is the `file:` URI of the resources.
     pub fn new(log: LogSink, resource_location: Option<&str>) -> Instance {
         let resources = match resource_location {
             None => Err("no resource location was given".to_string()),
             Some(u) => file_uri_to_path(u),
         };
+        Instance::with_resources(log, resources, "fmi2", variables::guid())
+    }
+
+    /// An FMI 3 instance; `resource_path` is the resources directory as a file-system path.
+    pub fn new3(log: LogSink, resource_path: Option<&str>) -> Instance {
+        let resources = match resource_path {
+            None => Err("no resource path was given".to_string()),
+            Some("") => Err("the resource path is empty".to_string()),
+            Some(p) => Ok(PathBuf::from(p)),
+        };
+        Instance::with_resources(log, resources, "fmi3", variables::instantiation_token())
+    }
+
+    fn with_resources(
+        log: LogSink,
+        resources: std::result::Result<PathBuf, String>,
+        api: &'static str,
+        guid: String,
+    ) -> Instance {
         Instance {
             magic: INSTANCE_MAGIC,
+            api,
             log,
             state: State::Instantiated,
-            guid: variables::guid(),
+            guid,
             resources,
             values: Values::default(),
             time: 0.0,
@@ -351,8 +374,8 @@ impl Instance {
                 v.name
             ))),
             (Causality::Parameter, State::StepComplete) => Err(Fail::Arg(format!(
-                "variable {} is a fixed parameter: set it before fmi2ExitInitializationMode",
-                v.name
+                "variable {} is a fixed parameter: set it before {}ExitInitializationMode",
+                v.name, self.api
             ))),
             _ => Ok(()),
         }
@@ -382,7 +405,7 @@ impl Instance {
             if vr == variables::TEST_PANIC_VR && self.test_hooks {
                 match x {
                     1 => self.panic_on_step = true,
-                    2 => panic!("forced panic in fmi2SetInteger (test hook)"),
+                    2 => panic!("forced panic in {}SetInteger (test hook)", self.api),
                     _ => self.panic_on_step = false,
                 }
                 continue;
@@ -580,7 +603,8 @@ impl Instance {
         }
         if self.panic_on_step {
             panic!(
-                "forced panic in fmi2DoStep (test hook {})",
+                "forced panic in {}DoStep (test hook {})",
+                self.api,
                 variables::TEST_PANIC_ENV
             );
         }
@@ -608,8 +632,8 @@ impl Instance {
                     fmi2Discard,
                     logging::DISCARD,
                     &format!(
-                        "fmi2DoStep from t = {t} with h = {h} failed, state kept at t = {}: {e}",
-                        self.time
+                        "{}DoStep from t = {t} with h = {h} failed, state kept at t = {}: {e}",
+                        self.api, self.time
                     ),
                 );
                 Ok(fmi2Discard)

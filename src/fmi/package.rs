@@ -1,5 +1,6 @@
-//! Writes the `.fmu` archive (FMI 2.0 §2.3): `modelDescription.xml` at the root,
-//! `binaries/linux64/<modelIdentifier>.so`, `resources/` and `documentation/index.html`.
+//! Writes the `.fmu` archive (FMI 2.0 §2.3, FMI 3.0 §2.5): `modelDescription.xml` at the root,
+//! `binaries/linux64/<modelIdentifier>.so` (FMI 2.0) or `binaries/x86_64-linux/...` (FMI 3.0),
+//! `resources/` and `documentation/index.html`. Both archives ship the same library.
 //! Deflate only, no Zip64, forward slashes, fixed timestamps (reproducible archives).
 
 use super::model_description;
@@ -20,6 +21,8 @@ pub struct PackageInputs {
     pub documentation: PathBuf,
     /// Ship the library as built (with its debug information) instead of stripped.
     pub keep_debug: bool,
+    /// FMI version of the archive: 2 (the default) or 3.
+    pub fmi_version: u8,
 }
 
 impl PackageInputs {
@@ -32,6 +35,7 @@ impl PackageInputs {
             plumbing_scene: root.join("fmu/resources").join(PLUMBING_SCENE),
             documentation: root.join("fmu/documentation/index.html"),
             keep_debug: false,
+            fmi_version: 2,
         }
     }
 }
@@ -88,16 +92,25 @@ pub fn shipped_library(library: &Path, keep_debug: bool) -> Result<Vec<u8>> {
 
 /// Writes the archive to `out`; returns the list of entry names.
 pub fn write_fmu(inputs: &PackageInputs, out: &Path) -> Result<Vec<String>> {
+    let defaults = super::model::scene_defaults(&inputs.scene)?;
+    let (xml, platform) = match inputs.fmi_version {
+        2 => (model_description::xml(&defaults, None), "linux64"),
+        3 => (model_description::xml3(&defaults, None), "x86_64-linux"),
+        v => {
+            return Err(Error::Input(format!(
+                "FMI version {v}: this FMU is built for FMI 2 or 3"
+            )));
+        }
+    };
     let entries: Vec<(String, Vec<u8>, u32)> = vec![
         (
             "modelDescription.xml".into(),
-            model_description::xml(&super::model::scene_defaults(&inputs.scene)?, None)
-                .map_err(|e| Error::Input(format!("{}: {e}", inputs.scene.display())))?
+            xml.map_err(|e| Error::Input(format!("{}: {e}", inputs.scene.display())))?
                 .into_bytes(),
             0o644,
         ),
         (
-            format!("binaries/linux64/{MODEL_IDENTIFIER}.so"),
+            format!("binaries/{platform}/{MODEL_IDENTIFIER}.so"),
             shipped_library(&inputs.library, inputs.keep_debug)?,
             0o755,
         ),

@@ -309,6 +309,75 @@ pub const VARIABLES: &[Variable] = &[
     ),
 ];
 
+/// An FMI 3.0 array variable (`<Float64>` with `<Dimension start="3"/>`): a 3-vector whose
+/// elements are the scalar variables `elements` of [`VARIABLES`] (same values, bit for bit).
+/// Only the FMI 3.0 FMU has them; the 2.0 FMU has the scalars alone.
+#[derive(Clone, Copy, Debug)]
+pub struct ArrayVariable {
+    pub name: &'static str,
+    pub vr: u32,
+    /// Names of the scalar elements, in order.
+    pub elements: [&'static str; 3],
+    pub unit: &'static str,
+    pub description: &'static str,
+}
+
+impl ArrayVariable {
+    /// The value references of the elements (the scalars' own).
+    pub fn element_vrs(&self) -> [u32; 3] {
+        self.elements.map(|n| {
+            VARIABLES
+                .iter()
+                .position(|v| v.name == n)
+                .expect("array element in VARIABLES (checked by the table test)") as u32
+        })
+    }
+}
+
+/// Value reference of the FMI 3.0 independent variable `time` (s), read-only; the 2.0 FMU
+/// has none (FMI 2 does not declare it).
+pub const TIME_VR: u32 = 99;
+
+/// First value reference of the FMI 3.0 arrays (after every scalar; room for the table to grow).
+pub const ARRAY_VR_BASE: u32 = 100;
+
+/// The FMI 3.0 array variables: positions of A to D as 3-vectors.
+pub const ARRAYS: &[ArrayVariable] = &[
+    ArrayVariable {
+        name: "pos_A",
+        vr: ARRAY_VR_BASE,
+        elements: ["A.x", "A.y", "A.z"],
+        unit: "m",
+        description: "position of A (pivot) as a 3-vector: A.x, A.y, A.z",
+    },
+    ArrayVariable {
+        name: "pos_B",
+        vr: ARRAY_VR_BASE + 1,
+        elements: ["B.x", "B.y", "B.z"],
+        unit: "m",
+        description: "position of B as a 3-vector: B.x, B.y, B.z",
+    },
+    ArrayVariable {
+        name: "pos_C",
+        vr: ARRAY_VR_BASE + 2,
+        elements: ["C.x", "C.y", "C.z"],
+        unit: "m",
+        description: "position of C (joint) as a 3-vector: C.x, C.y, C.z",
+    },
+    ArrayVariable {
+        name: "pos_D",
+        vr: ARRAY_VR_BASE + 3,
+        elements: ["D.x", "D.y", "D.z"],
+        unit: "m",
+        description: "position of D (tip) as a 3-vector: D.x, D.y, D.z",
+    },
+];
+
+/// Looks up an FMI 3.0 array variable by value reference.
+pub fn lookup_array(vr: u32) -> Option<&'static ArrayVariable> {
+    ARRAYS.iter().find(|a| a.vr == vr)
+}
+
 /// Hidden value reference (Integer) of the forced-panic test hook: honoured only when the
 /// environment variable [`TEST_PANIC_ENV`] is `1` at instantiation; not in the model description.
 /// Value 1: the next `fmi2DoStep` panics; value 2: this `fmi2SetInteger` panics.
@@ -342,16 +411,8 @@ fn fnv1a(seed: u64, bytes: &[u8]) -> u64 {
     h
 }
 
-/// The GUID: a hash of the identifier, interface version and every variable's declaration,
-/// formatted as `{8-4-4-4-12}`. Any change in the table changes it.
-pub fn guid() -> String {
-    let mut text = format!("{MODEL_IDENTIFIER}/{INTERFACE_VERSION}");
-    for (i, v) in VARIABLES.iter().enumerate() {
-        text.push_str(&format!(
-            "|{i}:{}:{:?}:{:?}:{:?}:{:?}",
-            v.name, v.ty, v.causality, v.slot, v.start
-        ));
-    }
+/// Two FNV-1a hashes of `text` formatted as `{8-4-4-4-12}`.
+fn id_of(text: &str) -> String {
     let a = fnv1a(0xcbf29ce484222325, text.as_bytes());
     let b = fnv1a(0x84222325cbf29ce4, text.as_bytes());
     let h = format!("{a:016x}{b:016x}");
@@ -363,6 +424,29 @@ pub fn guid() -> String {
         &h[16..20],
         &h[20..32]
     )
+}
+
+/// The GUID: a hash of the identifier, interface version and every variable's declaration,
+/// formatted as `{8-4-4-4-12}`. Any change in the table changes it.
+pub fn guid() -> String {
+    let mut text = format!("{MODEL_IDENTIFIER}/{INTERFACE_VERSION}");
+    for (i, v) in VARIABLES.iter().enumerate() {
+        text.push_str(&format!(
+            "|{i}:{}:{:?}:{:?}:{:?}:{:?}",
+            v.name, v.ty, v.causality, v.slot, v.start
+        ));
+    }
+    id_of(&text)
+}
+
+/// The FMI 3.0 `instantiationToken`: like [`guid`], over the scalar table and the arrays, so
+/// it differs from the 2.0 GUID and changes with either table.
+pub fn instantiation_token() -> String {
+    let mut text = format!("fmi3:{}", guid());
+    for a in ARRAYS {
+        text.push_str(&format!("|{}:{}:{:?}", a.vr, a.name, a.elements));
+    }
+    id_of(&text)
 }
 
 /// Range check of a parameter value before it is stored; the message names the variable.
@@ -447,6 +531,23 @@ mod tests {
             }
         }
         assert!(lookup(TEST_PANIC_VR, Type::Integer).is_none());
+        assert!(VARIABLES.len() < TIME_VR as usize && TIME_VR < ARRAY_VR_BASE);
+        let mut avrs = std::collections::HashSet::new();
+        for a in ARRAYS {
+            assert!(avrs.insert(a.vr), "duplicate array vr {}", a.vr);
+            assert!(names.insert(a.name), "array name {} clashes", a.name);
+            assert_ne!(a.vr, TEST_PANIC_VR);
+            for n in a.elements {
+                let v = VARIABLES.iter().find(|v| v.name == n).expect(n);
+                assert_eq!(v.causality, Causality::Output, "{n}");
+                assert_eq!(v.ty, Type::Real, "{n}");
+                assert_eq!(v.unit, Some(a.unit), "{n}");
+            }
+            assert_eq!(lookup_array(a.vr).unwrap().name, a.name);
+        }
+        let t = instantiation_token();
+        assert_eq!(t.len(), 38);
+        assert_ne!(t, guid());
         let g = guid();
         assert_eq!(g.len(), 38);
         assert_eq!(g, guid());
