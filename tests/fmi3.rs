@@ -188,7 +188,7 @@ fn state_replay_and_serialization_are_bit_identical() {
         "replay after deserialize in another instance"
     );
     // A 2.0 blob is refused by the 3.0 instance (other GUID).
-    let mut h2 = host2();
+    let h2 = host2();
     let mut s20: fmi2FMUstate = std::ptr::null_mut();
     assert_eq!(fmi2GetFMUstate(h2.c, &mut s20), fmi2OK);
     let mut n2 = 0usize;
