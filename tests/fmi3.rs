@@ -506,3 +506,44 @@ fn a_failed_step_discards_and_asks_to_terminate() {
     assert_eq!(f.do_step(0.1, 0.1).0, fmi3OK);
     assert_eq!(fmi3FreeFMUState(f.c, &mut s), fmi3OK);
 }
+
+#[test]
+fn package_writes_the_fmi3_layout_and_refuses_other_versions() {
+    use rkdms::fmi::package::{PackageInputs, write_fmu};
+    let tmp = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("fmi3_pkg");
+    std::fs::create_dir_all(&tmp).unwrap();
+    // A stand-in library: the layout, not the binary, is under test here.
+    let lib = tmp.join("libfake.so");
+    std::fs::write(&lib, b"not a library").unwrap();
+    let mut inputs = PackageInputs::from_repo(root());
+    inputs.library = lib;
+    inputs.keep_debug = true;
+    inputs.fmi_version = 3;
+    let out = tmp.join("r3.fmu");
+    let entries = write_fmu(&inputs, &out).unwrap();
+    assert!(
+        entries.contains(&"binaries/x86_64-linux/rkdms.so".to_string()),
+        "{entries:?}"
+    );
+    assert!(
+        !entries.iter().any(|e| e.contains("linux64")),
+        "{entries:?}"
+    );
+    let mut z = zip::ZipArchive::new(std::fs::File::open(&out).unwrap()).unwrap();
+    let mut xml = String::new();
+    std::io::Read::read_to_string(&mut z.by_name("modelDescription.xml").unwrap(), &mut xml)
+        .unwrap();
+    assert!(xml.contains(r#"fmiVersion="3.0""#));
+    assert!(xml.contains(&instantiation_token()));
+    inputs.fmi_version = 2;
+    let e2 = write_fmu(&inputs, &tmp.join("r2.fmu")).unwrap();
+    assert!(
+        e2.contains(&"binaries/linux64/rkdms.so".to_string()),
+        "{e2:?}"
+    );
+    inputs.fmi_version = 4;
+    let e = write_fmu(&inputs, &tmp.join("r4.fmu"))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("FMI version 4"), "{e}");
+}
