@@ -547,3 +547,54 @@ fn package_writes_the_fmi3_layout_and_refuses_other_versions() {
         .to_string();
     assert!(e.contains("FMI version 4"), "{e}");
 }
+
+#[test]
+#[ignore = "child of forced_panic_is_caught_fmi3 (needs RKDMS_FMU_TEST_PANIC=1)"]
+fn panic_guard_child_fmi3() {
+    let mut f = host3(true);
+    assert_eq!(f.initialize(0.0, None), fmi3OK);
+    assert_eq!(f.set_i32(&[variables::TEST_PANIC_VR], &[1]), fmi3OK);
+    assert_eq!(f.do_step(0.0, 0.1).0, fmi3Error);
+    assert!(
+        last_error(&f).contains("fmi3DoStep: internal error (panic): forced panic in fmi3DoStep"),
+        "{}",
+        f.log_text()
+    );
+    let s = f.do_step(0.0, 0.1).0;
+    expect_error(&f, s, &["Illegal call sequence", "Error"]);
+    assert_eq!(fmi3Reset(f.c), fmi3OK);
+    assert_eq!(f.set_string(vr("scene"), variables::PLUMBING_SCENE), fmi3OK);
+    assert_eq!(f.initialize(0.0, None), fmi3OK);
+    let s = f.set_i32(&[variables::TEST_PANIC_VR], &[2]);
+    expect_error(&f, s, &["fmi3SetInt32: internal error (panic)"]);
+    assert_eq!(fmi3Reset(f.c), fmi3OK);
+    assert_eq!(f.set_string(vr("scene"), variables::PLUMBING_SCENE), fmi3OK);
+    assert_eq!(f.initialize(0.0, None), fmi3OK);
+    assert_eq!(f.do_step(0.0, 0.1).0, fmi3OK);
+    println!("CHILD OK");
+}
+
+#[test]
+fn forced_panic_is_caught_fmi3() {
+    let out = std::process::Command::new(std::env::current_exe().unwrap())
+        .args([
+            "panic_guard_child_fmi3",
+            "--exact",
+            "--ignored",
+            "--nocapture",
+            "--test-threads=1",
+        ])
+        .env(variables::TEST_PANIC_ENV, "1")
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success() && text.contains("CHILD OK"),
+        "{text}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    // Without the environment variable the hook is just a bad value reference.
+    let mut f = host3(true);
+    let s = f.set_i32(&[variables::TEST_PANIC_VR], &[1]);
+    expect_error(&f, s, &["value reference 1000000"]);
+}
