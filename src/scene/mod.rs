@@ -5,12 +5,14 @@
 //! * [`common`]: the pieces every scene shares (mesh, surface map, basis, material) and the
 //!   builder that turns them into a [`crate::shell::model::ShellModel`].
 //! * [`statics`]: static scenes (`"analysis": "static"`), load-stepped Newton / arc length.
+//! * [`accuracy`]: the mesh sequence of a static scene with a probe tolerance (issue 16).
 //! * [`dynamic`]: dynamic scenes (`"analysis": "dynamic"`), generalized-α multibody shells.
 //!
 //! Parsing is strict: unknown keys are rejected and every error names the file, line, column
 //! and the key or value. Enumerations are externally tagged (`{"triangle": {"n": 4}}`) so that
 //! serde_json streams them and positions in errors stay exact.
 
+pub mod accuracy;
 pub mod common;
 pub mod dynamic;
 pub mod statics;

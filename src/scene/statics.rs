@@ -62,6 +62,10 @@ pub struct StaticScene {
     pub probes: Vec<Probe>,
     #[serde(default)]
     pub output: OutputSpec,
+    /// A probe tolerance that chooses the mesh (issue 16, [`super::accuracy`]): absent, the
+    /// scene's mesh is run as given.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub accuracy: Option<super::accuracy::AccuracySpec>,
 }
 
 /// Factorization of the tangent (scene key `factorization`).
@@ -819,6 +823,15 @@ pub fn run_from(
 
 /// Runs a static scene from the unloaded state.
 pub fn run(scene: &StaticScene, opts: &RunOptions) -> Result<serde_json::Value> {
+    if let Some(a) = &scene.accuracy {
+        if opts.resume.is_some() {
+            return Err(Error::Input(
+                "resume: a scene with an accuracy block runs a mesh sequence and cannot resume                  one saved state; remove \"accuracy\" to resume a single mesh"
+                    .into(),
+            ));
+        }
+        return super::accuracy::run(scene, a, opts);
+    }
     match &opts.resume {
         Some(p) => run_from(scene, opts, Some(&read_state(p)?)),
         None => run_from(scene, opts, None),
