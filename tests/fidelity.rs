@@ -186,3 +186,183 @@ fn hemisphere_with_a_hole_meets_a_one_percent_probe_tolerance() {
     }
     std::fs::remove_dir_all(&o.out).ok();
 }
+
+// ---- Dynamic scenes: "fidelity": {"auto": ...} ----
+
+use rkdms::scene::dynamic::DynamicScene;
+
+/// The shipped pendulum with E × `young_factor`, run to `t_end`, no VTK or plots.
+fn pendulum(young_factor: f64, t_end: f64, fidelity: &str) -> String {
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/scenes/double_pendulum.json"
+    ))
+    .unwrap();
+    let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    for b in v["bodies"].as_array_mut().unwrap() {
+        let e = b["material"]["young"].as_f64().unwrap();
+        b["material"]["young"] = (e * young_factor).into();
+    }
+    v["integrator"]["t_end"] = t_end.into();
+    v["output"] = serde_json::json!({"csv": true, "vtk_every": 0, "plots": false});
+    if !fidelity.is_empty() {
+        v["fidelity"] = serde_json::from_str(fidelity).unwrap();
+    }
+    serde_json::to_string_pretty(&v).unwrap()
+}
+
+/// z_D(t) of a run's series.csv.
+fn z_d(dir: &std::path::Path) -> Vec<(f64, f64)> {
+    let text = std::fs::read_to_string(dir.join("series.csv")).unwrap();
+    let mut lines = text.lines();
+    let head: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let (it, iz) = (0, head.iter().position(|h| *h == "dz").unwrap());
+    lines
+        .map(|l| {
+            let c: Vec<f64> = l.split(',').map(|x| x.parse().unwrap()).collect();
+            (c[it], c[iz])
+        })
+        .collect()
+}
+
+/// max |z_a − z_b| at the times both series share (1e-9 s), and how many they share.
+fn max_dz(a: &[(f64, f64)], b: &[(f64, f64)]) -> (f64, usize) {
+    let mut m: f64 = 0.0;
+    let mut n = 0;
+    for (t, z) in a {
+        if let Some((_, w)) = b.iter().find(|(s, _)| (s - t).abs() < 1e-9) {
+            m = m.max((z - w).abs());
+            n += 1;
+        }
+    }
+    (m, n)
+}
+
+fn dynamic(text: &str) -> DynamicScene {
+    match scene::parse(text, "p.json").unwrap() {
+        scene::Scene::Dynamic(s) => s,
+        _ => panic!("not dynamic"),
+    }
+}
+
+#[test]
+fn the_stiff_pendulum_runs_rigid_within_the_tolerance_of_the_flexible_shells() {
+    // E × 1e4, 5 mm over 0.3 s: the rigid model is chosen, and its z_D stays within the
+    // tolerance of the flexible n = 4 run (the independent check).
+    let (tol, t) = (5e-3, 0.3);
+    let o = opts("stiff_auto");
+    let auto = format!(r#"{{"auto": {{"position_tolerance": {tol}, "horizon": {t}}}}}"#);
+    let s = scene::run(
+        &scene::Scene::Dynamic(dynamic(&pendulum(1e4, t, &auto))),
+        &o,
+    )
+    .unwrap();
+    let f = &s["fidelity"];
+    assert_eq!(f["model"], "rigid", "{f:#}");
+    assert_eq!(f["met"], true);
+    let est = f["estimate"].as_f64().unwrap();
+    assert!(est <= tol, "{f:#}");
+    let r = opts("stiff_n4");
+    scene::run(&scene::Scene::Dynamic(dynamic(&pendulum(1e4, t, ""))), &r).unwrap();
+    let (dz, n) = max_dz(&z_d(&o.out), &z_d(&r.out));
+    assert!(n >= 300, "{n} common samples");
+    assert!(dz <= tol, "rigid against flexible n = 4: {dz}");
+    // The estimate includes the rigid model's geometry error against the exact octants, which
+    // the n = 4 shells share: so it is an upper bound here (2.9e-3 against 8.8e-5 m measured).
+    assert!(est >= dz, "estimate {est}, measured {dz}");
+    let md = std::fs::read_to_string(o.out.join("fidelity.md")).unwrap();
+    assert!(md.contains("Choice: rigid bodies"), "{md}");
+    for d in [&o.out, &r.out] {
+        std::fs::remove_dir_all(d).ok();
+    }
+}
+
+#[test]
+fn a_tolerance_no_candidate_meets_is_reported_not_hidden() {
+    // The default pendulum: 1e-4 m over 0.2 s is beyond n = 2 and n = 4 (they differ by
+    // about 1e-2 m there); the run says so and still runs the finest candidate.
+    let o = opts("unmet");
+    let auto = r#"{"auto": {"position_tolerance": 1e-4, "horizon": 0.2}}"#;
+    let s = scene::run(
+        &scene::Scene::Dynamic(dynamic(&pendulum(1.0, 0.2, auto))),
+        &o,
+    )
+    .unwrap();
+    let f = &s["fidelity"];
+    assert_eq!(f["met"], false, "{f:#}");
+    assert_eq!(f["model"], "flexible");
+    assert_eq!(f["level"], 4);
+    let w = f["warning"].as_str().unwrap();
+    assert!(w.contains("no affordable model meets"), "{w}");
+    assert!(f["estimate"].as_f64().unwrap() > 1e-4);
+    // The rigid estimate is far above the tolerance for these soft shells.
+    assert!(f["rigid"]["estimate"].as_f64().unwrap() > 1e-3, "{f:#}");
+    let md = std::fs::read_to_string(o.out.join("fidelity.md")).unwrap();
+    assert!(md.contains("**Warning:**"), "{md}");
+    assert!(o.out.join("series.csv").exists());
+    std::fs::remove_dir_all(&o.out).ok();
+}
+
+#[test]
+fn bad_fidelity_blocks_are_named() {
+    let bad = |fid: &str| -> String {
+        let text = pendulum(1.0, 0.1, fid);
+        match scene::parse(&text, "p.json") {
+            Err(e) => e.to_string(),
+            Ok(scene::Scene::Dynamic(s)) => s
+                .validate()
+                .err()
+                .unwrap_or_else(|| panic!("accepted {fid}"))
+                .to_string(),
+            Ok(_) => unreachable!(),
+        }
+    };
+    let e = bad(r#"{"automatic": {"position_tolerance": 1e-3}}"#);
+    assert!(
+        e.contains("p.json:") && e.contains("automatic") && e.contains("auto"),
+        "{e}"
+    );
+    let e = bad(r#""adaptive""#);
+    assert!(e.contains("adaptive") && e.contains("fixed"), "{e}");
+    for (fid, want) in [
+        (
+            r#"{"auto": {"position_tolerance": 0}}"#,
+            "fidelity.auto.position_tolerance = 0",
+        ),
+        (
+            r#"{"auto": {"position_tolerance": -1e-3}}"#,
+            "fidelity.auto.position_tolerance = -0.001",
+        ),
+        (
+            r#"{"auto": {"position_tolerance": 1e-3, "horizon": -1}}"#,
+            "fidelity.auto.horizon = -1",
+        ),
+        (
+            r#"{"auto": {"position_tolerance": 1e-3, "levels": [4, 2]}}"#,
+            "fidelity.auto.levels",
+        ),
+        (
+            r#"{"auto": {"position_tolerance": 1e-3, "levels": []}}"#,
+            "fidelity.auto.levels",
+        ),
+        (
+            r#"{"auto": {"position_tolerance": 1e-3, "step_fraction": 1.5}}"#,
+            "step_fraction = 1.5",
+        ),
+    ] {
+        let e = bad(fid);
+        assert!(e.contains(want), "{fid}: {e}");
+    }
+    // Non-finite: JSON has no NaN or infinity; an overflowing literal is a parse error.
+    let text = pendulum(1.0, 0.1, r#"{"auto": {"position_tolerance": 0.123456}}"#)
+        .replace("0.123456", "1e999");
+    let e = scene::parse(&text, "p.json").err().unwrap().to_string();
+    assert!(e.contains("p.json:") && e.contains("out of range"), "{e}");
+    let e = bad(r#"{"auto": {"position_tolerance": 1e-3, "horizn": 1}}"#);
+    assert!(e.contains("horizn"), "{e}");
+    // "fixed" is today's behaviour and is accepted.
+    assert!(matches!(
+        scene::parse(&pendulum(1.0, 0.1, r#""fixed""#), "p.json"),
+        Ok(scene::Scene::Dynamic(_))
+    ));
+}

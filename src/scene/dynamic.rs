@@ -30,6 +30,123 @@ pub struct DynamicScene {
     pub integrator: Box<IntegratorSpec>,
     #[serde(default)]
     pub output: OutputSpec,
+    /// How the model, mesh and step are chosen: `"fixed"` (default: the scene's own bodies and
+    /// step) or `{"auto": {...}}` (a stated position tolerance picks them, issue 16,
+    /// [`crate::dynamics::fidelity`]).
+    #[serde(default, skip_serializing_if = "Fidelity::is_fixed")]
+    pub fidelity: Fidelity,
+}
+
+/// The `fidelity` block of a dynamic scene.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", deny_unknown_fields)]
+pub enum Fidelity {
+    /// The scene's mesh levels and step as given.
+    #[default]
+    Fixed,
+    /// The cheapest of rigid bodies, flexible shells at the candidate mesh levels and steps
+    /// whose estimated error in the position of D stays below the tolerance over the horizon.
+    Auto(AutoFidelity),
+}
+
+impl Fidelity {
+    pub fn is_fixed(&self) -> bool {
+        *self == Fidelity::Fixed
+    }
+}
+
+/// Settings of `"fidelity": {"auto": {...}}` (SI units).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AutoFidelity {
+    /// Tolerance on the position of D (m): max over the horizon of |x_D − x_D,true|.
+    pub position_tolerance: f64,
+    /// The time span the tolerance holds over (s); default the scene's `t_end`.
+    #[serde(default)]
+    pub horizon: Option<f64>,
+    /// Candidate mesh levels n (n × n × 6 triangles per octant body), coarse to fine; the
+    /// finest one is the most the runner may afford.
+    #[serde(default = "d_levels")]
+    pub levels: Vec<usize>,
+    /// Consider rigid bodies (default true).
+    #[serde(default = "d_true")]
+    pub rigid: bool,
+    /// The share of the tolerance the step error may take (the rest is the mesh's).
+    #[serde(default = "d_step_fraction")]
+    pub step_fraction: f64,
+    /// Interval at which trajectories are compared (s).
+    #[serde(default = "d_sample")]
+    pub sample: f64,
+    /// Length of the short flexible run that estimates the rigid model's error (s).
+    #[serde(default = "d_window")]
+    pub rigid_window: f64,
+}
+
+fn d_levels() -> Vec<usize> {
+    vec![2, 4]
+}
+fn d_step_fraction() -> f64 {
+    0.25
+}
+fn d_sample() -> f64 {
+    0.01
+}
+fn d_window() -> f64 {
+    0.1
+}
+
+impl AutoFidelity {
+    /// The horizon of the tolerance (s).
+    pub fn horizon(&self, t_end: f64) -> f64 {
+        self.horizon.unwrap_or(t_end)
+    }
+
+    /// Ranges serde cannot check; errors name the key and the value.
+    pub fn validate(&self, t_end: f64) -> Result<()> {
+        let k = |name: &str| format!("fidelity.auto.{name}");
+        check(
+            &k("position_tolerance"),
+            self.position_tolerance,
+            self.position_tolerance > 0.0,
+            "must be a positive and finite length (m)",
+        )?;
+        let h = self.horizon(t_end);
+        check(
+            &k("horizon"),
+            h,
+            h > 0.0,
+            "must be positive and finite (s; default integrator.t_end)",
+        )?;
+        check(
+            &k("step_fraction"),
+            self.step_fraction,
+            self.step_fraction > 0.0 && self.step_fraction < 1.0,
+            "must lie in (0, 1)",
+        )?;
+        check(
+            &k("sample"),
+            self.sample,
+            self.sample > 0.0 && self.sample <= h,
+            "must be positive and at most the horizon",
+        )?;
+        check(
+            &k("rigid_window"),
+            self.rigid_window,
+            self.rigid_window > 0.0,
+            "must be positive and finite (s)",
+        )?;
+        if self.levels.is_empty()
+            || self.levels.windows(2).any(|w| w[0] >= w[1])
+            || self.levels.iter().any(|n| !(1..=64).contains(n))
+        {
+            return Err(Error::Input(format!(
+                "{} = {:?}: must be a non-empty, strictly increasing list of mesh levels in 1..=64",
+                k("levels"),
+                self.levels
+            )));
+        }
+        Ok(())
+    }
 }
 
 fn d_gravity() -> f64 {
@@ -450,6 +567,9 @@ impl DynamicScene {
         if let Some(a) = &it.adaptive {
             a.validate()?;
         }
+        if let Fidelity::Auto(a) = &self.fidelity {
+            a.validate(it.t_end)?;
+        }
         let mut names = std::collections::BTreeSet::new();
         for b in &self.bodies {
             if !names.insert(b.name.as_str()) {
@@ -536,5 +656,9 @@ impl DynamicScene {
 
 /// Runs the scene to `integrator.t_end`, writing CSV, VTK and plots into `opts.out`.
 pub fn run(scene: &DynamicScene, opts: &RunOptions) -> Result<serde_json::Value> {
+    if let Fidelity::Auto(a) = &scene.fidelity {
+        scene.validate()?;
+        return crate::dynamics::fidelity::run(scene, a, opts);
+    }
     crate::dynamics::simulation::run_scene(scene, opts)
 }
