@@ -217,6 +217,18 @@ enum Bench {
 
 #[derive(Subcommand)]
 enum Study {
+    /// Issue 16: cost against achieved error of the automatic fidelity choices beside the fixed
+    /// ones (rigid, n = 2, 4, 8) on the default, stiff (E x 1e4) and soft (E / 10) pendulum.
+    Fidelity {
+        #[arg(long, default_value = "scenes/double_pendulum.json")]
+        scene: PathBuf,
+        /// Output directory (fidelity_study.json, fidelity_study.md, fidelity_study.cost_error.png/svg).
+        #[arg(long, default_value = "docs/study")]
+        out: PathBuf,
+        /// The default pendulum over 0.1 s only (under a minute).
+        #[arg(long)]
+        quick: bool,
+    },
     /// Double pendulum: mesh convergence, energy order, work-precision, stability map.
     Dynamics {
         #[arg(long, default_value = "scenes/double_pendulum.json")]
@@ -308,6 +320,9 @@ fn main() -> ExitCode {
             quiet,
             resume,
         } => run_scene(&scene, out, json, quiet, resume),
+        Command::Study {
+            what: Study::Fidelity { scene, out, quick },
+        } => study_fidelity(&scene, &out, quick),
         Command::Study {
             what:
                 Study::Dynamics {
@@ -1062,6 +1077,22 @@ fn study_membrane(
             std::fs::read_to_string(out.join("membrane.md")).unwrap_or_default()
         );
     }
+    Ok(())
+}
+
+fn study_fidelity(
+    scene: &std::path::Path,
+    out: &std::path::Path,
+    quick: bool,
+) -> rkdms::Result<()> {
+    let sc = dynamic_scene(scene)?;
+    let base = scene.parent().map(|p| p.to_path_buf()).unwrap_or_default();
+    let st = rkdms::study::fidelity::run(&sc, &base, out, quick)?;
+    println!(
+        "wrote {} ({} runs)",
+        out.join("fidelity_study.md").display(),
+        st.points.len()
+    );
     Ok(())
 }
 

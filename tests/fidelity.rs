@@ -366,3 +366,73 @@ fn bad_fidelity_blocks_are_named() {
         Ok(scene::Scene::Dynamic(_))
     ));
 }
+
+/// Acceptance of issue 16 item 1, stiff pendulum (about 20 s on one thread; not in CI):
+/// E × 1e4, 5 mm over 1 s picks the rigid model, whose z_D stays within 5 mm of the flexible
+/// n = 4 run. The cost ratio is measured by `rkdms run` (docs/study/fidelity.md), not asserted.
+#[test]
+#[ignore]
+fn acceptance_stiff_pendulum_over_one_second_is_rigid() {
+    let (tol, t) = (5e-3, 1.0);
+    let o = opts("acc_stiff");
+    let auto = format!(r#"{{"auto": {{"position_tolerance": {tol}, "horizon": {t}}}}}"#);
+    let s = scene::run(
+        &scene::Scene::Dynamic(dynamic(&pendulum(1e4, t, &auto))),
+        &o,
+    )
+    .unwrap();
+    assert_eq!(s["fidelity"]["model"], "rigid");
+    let r = opts("acc_stiff_n4");
+    scene::run(&scene::Scene::Dynamic(dynamic(&pendulum(1e4, t, ""))), &r).unwrap();
+    let (dz, n) = max_dz(&z_d(&o.out), &z_d(&r.out));
+    assert!(n >= 1000 && dz <= tol, "{dz} over {n} samples");
+    for d in [&o.out, &r.out] {
+        std::fs::remove_dir_all(d).ok();
+    }
+}
+
+/// Acceptance of issue 16 item 1, default pendulum (about 30 s on one thread; not in CI):
+/// 1 cm over 0.3 s picks a flexible level and step whose z_D is within 1 cm of the finer n = 8
+/// run at 1 ms; 1 cm over 2 s is not met and the run says so.
+#[test]
+#[ignore]
+fn acceptance_default_pendulum_flexible_choice_and_an_unmet_horizon() {
+    let (tol, t) = (1e-2, 0.3);
+    let o = opts("acc_default");
+    let auto = format!(r#"{{"auto": {{"position_tolerance": {tol}, "horizon": {t}}}}}"#);
+    let s = scene::run(
+        &scene::Scene::Dynamic(dynamic(&pendulum(1.0, t, &auto))),
+        &o,
+    )
+    .unwrap();
+    let f = &s["fidelity"];
+    assert_eq!(f["model"], "flexible", "{f:#}");
+    assert_eq!(f["met"], true, "{f:#}");
+    let mut fine = dynamic(&pendulum(1.0, t, ""));
+    fine.apply(&rkdms::scene::dynamic::Overrides {
+        mesh_level: Some(8),
+        ..Default::default()
+    })
+    .unwrap();
+    let r = opts("acc_default_n8");
+    scene::run(&scene::Scene::Dynamic(fine), &r).unwrap();
+    let (dz, n) = max_dz(&z_d(&o.out), &z_d(&r.out));
+    assert!(n >= 10 && dz <= tol, "{dz} over {n} samples");
+    let o2 = opts("acc_2s");
+    let auto = r#"{"auto": {"position_tolerance": 1e-2, "horizon": 2.0}}"#;
+    let s = scene::run(
+        &scene::Scene::Dynamic(dynamic(&pendulum(1.0, 2.0, auto))),
+        &o2,
+    )
+    .unwrap();
+    assert_eq!(s["fidelity"]["met"], false);
+    assert!(
+        s["fidelity"]["warning"]
+            .as_str()
+            .unwrap()
+            .contains("no affordable model")
+    );
+    for d in [&o.out, &r.out, &o2.out] {
+        std::fs::remove_dir_all(d).ok();
+    }
+}

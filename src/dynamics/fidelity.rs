@@ -9,15 +9,19 @@
 //! * **Rigid bodies** (one body on a ground joint at A, or two joined at B and C: the model of
 //!   [`super::rigid`], RK4 at 1e-4 s), mass properties and joint points from the discrete bodies
 //!   of the second candidate level. Its error is the sum of
-//!   - the geometry error: |D_rigid(l₁) − D_rigid(l₂)| / (r² − 1), r = l₂/l₁ (mass properties
-//!     converge at second order, docs/study/dynamics.md), and
-//!   - the elastic error, from a **short flexible run** (not the static sag: the joint forces
-//!     are point loads whose local deformation a modal or static estimate misses): the flexible
+//!   - the geometry error: |D_rigid(l₁) − D_rigid(l₂)| / (r − 1), r = l₂/l₁ (first order: the
+//!     D trajectory of the discrete bodies' rigid model approaches the closed-form octants' at
+//!     first order although the mass properties converge at second, docs/study/dynamics.md), and
+//!   - the elastic error, from a **short flexible run** (not a modal static sag: the joint forces
+//!     are point loads whose local deformation a modal estimate misses by 50–100×): the flexible
 //!     bodies at level l₁ over `rigid_window` s against the rigid model of the same discrete
-//!     bodies, max |ΔD|, scaled by the ratio of the peak joint load over the horizon to the peak
-//!     over the window (the rigid run's Σ_b m_b |a_b − g|; deflection ∝ load) and by 2, the
-//!     measured growth of the elastic sag from n = 2 to n = 4 on the stiff pendulum (5.9e-4 m →
-//!     1.1e-3 m against the rigid model, docs/study/dynamics.md): the coarse mesh is too stiff.
+//!     bodies. Two views of the deflection at the peak load: max |ΔD| over the window × the load
+//!     ratio (deflection ∝ load), and the sag 2 U_max / (m g) of the window's strain energy ×
+//!     ratio² (U ∝ load²; the sag estimate of the stiff-limit study, 5.2e-4 m against 5.9e-4 m
+//!     measured at n = 2). The ratio is the peak joint load over the horizon over the peak over
+//!     the window (the rigid run's Σ_b m_b |a_b − g|). The larger view × 2, the measured growth
+//!     of the sag from n = 2 to n = 4 (5.9e-4 m → 1.1e-3 m, docs/study/dynamics.md): the coarse
+//!     mesh is too stiff.
 //! * **Flexible shells** at levels l₁ < l₂ < … (runs at the scene's step h₀ over the horizon):
 //!   with dᵢ = max_t |D(lᵢ) − D(lᵢ₊₁)| and order p (observed from d₁/d₂ with three levels,
 //!   else assumed 2), e(lᵢ₊₁) = dᵢ/(rᵖ − 1) and e(lᵢ) = dᵢ rᵖ/(rᵖ − 1) (Richardson). The
@@ -221,16 +225,27 @@ impl RigidModel {
         tr
     }
 
-    /// The joint load factor max_t Σ_b m_b |a_b − g| over [0, t1] and over [0, t2] (N), from
-    /// centroid accelerations by second differences at 1 ms.
+    /// The joint load factor max_t Σ_b m_b |a_b − g| over [0, t1] and over [0, t2] (N).
     pub fn peak_loads(&self, t1: f64, t2: f64) -> (f64, f64) {
+        let h = self.load_history(t1.max(t2));
+        let peak = |t: f64| {
+            h.iter()
+                .filter(|(s, _)| *s <= t + 1e-12)
+                .fold(0.0f64, |m, (_, l)| m.max(*l))
+        };
+        (peak(t1), peak(t2))
+    }
+
+    /// (t, Σ_b m_b |a_b − g|) every 1 ms up to `t_end` (N), from centroid accelerations by
+    /// second differences.
+    pub fn load_history(&self, t_end: f64) -> Vec<(f64, f64)> {
         let p = &self.pendulum;
         let mut bodies = vec![(1, p.body1)];
         if let Some(h) = p.hinge {
             bodies.push((2, h.body));
         }
         let dt = 1e-3;
-        let n = (t2.max(t1) / dt).ceil() as usize + 2;
+        let n = (t_end / dt).ceil() as usize + 2;
         let mut states = Vec::with_capacity(n + 1);
         let mut s = RigidState::rest(0.0);
         states.push(s);
@@ -239,7 +254,7 @@ impl RigidModel {
             states.push(s);
         }
         // At rest before release (t < 0 mirrors t > 0: the motion starts from rest).
-        let (mut m1, mut m2): (f64, f64) = (0.0, 0.0);
+        let mut out = Vec::with_capacity(n);
         for i in 0..n {
             let mut load = 0.0;
             for (b, rb) in &bodies {
@@ -251,15 +266,9 @@ impl RigidModel {
                 };
                 load += rb.mass * (a - p.gravity).norm();
             }
-            let t = i as f64 * dt;
-            if t <= t1 {
-                m1 = m1.max(load);
-            }
-            if t <= t2 {
-                m2 = m2.max(load);
-            }
+            out.push((i as f64 * dt, load));
         }
-        (m1, m2)
+        out
     }
 }
 
@@ -273,18 +282,29 @@ pub struct CostEntry {
     pub failure: Option<String>,
 }
 
+/// One window [0, window] of the rigid model's elastic estimate.
+#[derive(Clone, Debug, Serialize)]
+pub struct RigidWindow {
+    pub window: f64,
+    /// max |ΔD| flexible (level l₁) against rigid (same bodies) over the window (m).
+    pub difference: f64,
+    /// Max strain energy over the window (J).
+    pub strain_max: f64,
+    /// Peak joint load over the horizon / over the window (≥ 1).
+    pub load_ratio: f64,
+    /// 2 U ratio² / (m g) (m).
+    pub sag_at_peak_load: f64,
+    /// 2 × max(difference × ratio, sag) (m).
+    pub estimate: f64,
+}
+
 #[derive(Clone, Debug, Serialize)]
 pub struct RigidEstimate {
     /// Mesh level of the discrete bodies the rigid model is built from.
     pub level: usize,
     pub geometry_error: f64,
-    pub window: f64,
-    /// max |ΔD| flexible (level l₁) against rigid (same bodies) over the window (m).
-    pub window_difference: f64,
-    /// Max strain energy over the window (J) and the sag 2 U ratio² / (m g) it implies (m).
-    pub window_strain_max: f64,
-    pub sag_at_peak_load: f64,
-    pub load_ratio: f64,
+    /// The doubling windows of the elastic estimate.
+    pub windows: Vec<RigidWindow>,
     pub elastic_error: f64,
     pub estimate: f64,
     pub method: &'static str,
@@ -390,6 +410,7 @@ pub fn choose(scene: &DynamicScene, a: &AutoFidelity, base: &std::path::Path) ->
     let l1 = levels[0];
     // The coarsest level's simulation, built once: the rigid window and the first mesh run.
     let mut sim1 = build(l1, h0, &mut runs)?;
+    let mut base_run: Option<Track> = None;
 
     // 1. Rigid bodies: the cheapest model, so estimated first.
     if !a.rigid {
@@ -419,47 +440,108 @@ pub fn choose(scene: &DynamicScene, a: &AutoFidelity, base: &std::path::Path) ->
                 let ratio = levels[1] as f64 / l1 as f64;
                 let geometry =
                     max_difference(&tr1, &tr2).0 / (ratio.powf(RIGID_GEOMETRY_ORDER) - 1.0);
-                let window = a.rigid_window.min(horizon);
-                let flex = flexible_track(&mut sim1, window, sample.min(window));
-                log(
-                    format!("flexible n = {l1}, h = {h0} s over {window} s (rigid window)"),
-                    &flex,
-                    &mut runs,
-                );
-                let rig = r1.track(window, sample.min(window));
-                let delta = max_difference(&flex, &rig).0;
                 let tl = Instant::now();
-                let (p_window, p_horizon) = r1.peak_loads(window, horizon);
+                let loads = r1.load_history(horizon);
                 runs.push(CostEntry {
                     what: "rigid joint loads".into(),
                     seconds: tl.elapsed().as_secs_f64(),
                     steps: 0,
                     failure: None,
                 });
-                let load_ratio = (p_horizon / p_window).max(1.0);
-                // Two views of the elastic deflection at the peak load: the D difference of the
-                // window (∝ load) and the sag 2 U / (m g) of the strain energy (U ∝ load²; the
-                // study's sag estimate, 5.2e-4 m against a measured 5.9e-4 m at n = 2).
+                let peak_upto = |t: f64| {
+                    loads
+                        .iter()
+                        .filter(|(s, _)| *s <= t + 1e-12)
+                        .fold(0.0f64, |m, (_, l)| m.max(*l))
+                };
+                let p_h = peak_upto(horizon);
                 let mg = sim1.mb.total_mass() * Vector3::from(sim1.mb.gravity).norm();
-                let sag =
-                    2.0 * flex.strain_max * load_ratio * load_ratio / mg.max(f64::MIN_POSITIVE);
-                let elastic = COARSE_SAG_FACTOR * (load_ratio * delta).max(sag);
+                // The flexible run of the coarsest level, from the start, window by window: the
+                // elastic estimate is accepted once two successive windows (doubling) agree
+                // within 1.5×; a window reaching the horizon compares the whole run directly.
+                // The run is continued to the horizon for the mesh sequence if rigid fails.
+                let times = sample_times(horizon, sample);
+                let tw = Instant::now();
+                let mut flex = Track {
+                    d: vec![sim1.outputs().pos_d],
+                    ..Default::default()
+                };
+                let mut next = 1;
+                let mut advance_to = |t_to: f64, flex: &mut Track, sim: &mut Simulation| {
+                    while next < times.len()
+                        && times[next] <= t_to + 1e-12
+                        && flex.failure.is_none()
+                    {
+                        match sim.advance(times[next] - sim.time()) {
+                            Ok(st) => {
+                                flex.steps += st.steps;
+                                let o = sim.outputs();
+                                flex.d.push(o.pos_d);
+                                flex.strain_max = flex.strain_max.max(o.strain);
+                            }
+                            Err(e) => {
+                                flex.failure = Some(format!("at t = {:.4} s: {e}", sim.time()))
+                            }
+                        }
+                        next += 1;
+                    }
+                };
+                let mut windows: Vec<RigidWindow> = Vec::new();
+                let mut tau = a.rigid_window;
+                let elastic = loop {
+                    let tau_k = (sample * (tau / sample - 1e-9).ceil()).min(horizon);
+                    advance_to(tau_k, &mut flex, &mut sim1);
+                    if flex.failure.is_some() {
+                        break f64::INFINITY;
+                    }
+                    let delta = flex
+                        .d
+                        .iter()
+                        .zip(&tr1.d)
+                        .map(|(p, q)| Vector3::from(*p).metric_distance(&Vector3::from(*q)))
+                        .fold(0.0f64, f64::max);
+                    let ratio = (p_h / peak_upto(tau_k)).max(1.0);
+                    let sag = 2.0 * flex.strain_max * ratio * ratio / mg.max(f64::MIN_POSITIVE);
+                    let e = COARSE_SAG_FACTOR * (ratio * delta).max(sag);
+                    let prev = windows.last().map(|w| w.estimate);
+                    windows.push(RigidWindow {
+                        window: tau_k,
+                        difference: delta,
+                        strain_max: flex.strain_max,
+                        load_ratio: ratio,
+                        sag_at_peak_load: sag,
+                        estimate: e,
+                    });
+                    if tau_k >= horizon - 1e-12 {
+                        break e;
+                    }
+                    if let Some(p) = prev
+                        && e <= 1.5 * p
+                        && p <= 1.5 * e
+                    {
+                        break e.max(p);
+                    }
+                    tau *= 2.0;
+                };
+                flex.seconds = tw.elapsed().as_secs_f64();
+                let reached = windows.last().map(|w| w.window).unwrap_or(0.0);
+                log(
+                    format!("flexible n = {l1}, h = {h0} s over {reached} s (rigid windows)"),
+                    &flex,
+                    &mut runs,
+                );
                 let est = geometry + elastic;
                 choice.rigid = Some(RigidEstimate {
                     level: levels[1],
                     geometry_error: geometry,
-                    window,
-                    window_difference: delta,
-                    window_strain_max: flex.strain_max,
-                    sag_at_peak_load: sag,
-                    load_ratio,
+                    windows,
                     elastic_error: elastic,
                     estimate: est,
-                    method: "short flexible run at the coarsest level: 2 x max(D difference to \
-                             the rigid model of the same bodies x load ratio, sag 2 U ratio^2 / \
+                    method: "flexible run of the coarsest level against the rigid model of the \
+                             same bodies over doubling windows until two agree within 1.5x (or \
+                             the horizon): 2 x max(D difference x load ratio, sag 2 U ratio^2 / \
                              (m g)); geometry from the rigid models of two levels, first order",
                 });
-                // The window run moved sim1: rebuild it for the mesh sequence if needed.
                 if est <= tol {
                     choice.model = "rigid";
                     choice.level = Some(levels[1]);
@@ -471,7 +553,17 @@ pub fn choose(scene: &DynamicScene, a: &AutoFidelity, base: &std::path::Path) ->
                     choice.seconds_choosing = t0.elapsed().as_secs_f64();
                     return Ok(choice);
                 }
-                sim1 = build(l1, h0, &mut runs)?;
+                // Not rigid: the same run continues to the horizon as the first mesh level.
+                let tc = Instant::now();
+                advance_to(horizon, &mut flex, &mut sim1);
+                flex.seconds += tc.elapsed().as_secs_f64();
+                runs.push(CostEntry {
+                    what: format!("flexible n = {l1}, h = {h0} s from {reached} s to {horizon} s"),
+                    seconds: tc.elapsed().as_secs_f64(),
+                    steps: flex.steps,
+                    failure: flex.failure.clone(),
+                });
+                base_run = Some(flex);
             }
         }
     }
@@ -488,12 +580,18 @@ pub fn choose(scene: &DynamicScene, a: &AutoFidelity, base: &std::path::Path) ->
         });
         Ok(tr)
     };
-    let t_base = flexible_track(&mut sim1, horizon, sample);
-    log(
-        format!("flexible n = {l1}, h = {h0} s over {horizon} s"),
-        &t_base,
-        &mut runs,
-    );
+    let t_base = match base_run {
+        Some(t) => t,
+        None => {
+            let t = flexible_track(&mut sim1, horizon, sample);
+            log(
+                format!("flexible n = {l1}, h = {h0} s over {horizon} s"),
+                &t,
+                &mut runs,
+            );
+            t
+        }
+    };
     drop(sim1);
     if let Some(f) = &t_base.failure {
         return Err(Error::Linalg(format!(
@@ -870,17 +968,21 @@ pub fn report(c: &Choice, run_seconds: f64) -> String {
     match (&c.rigid, &c.rigid_note) {
         (Some(r), _) => {
             s += &format!(
-                "* rigid: {:.3e} m = geometry {:.3e} + elastic {:.3e} (flexible against rigid \
-                 over {} s: {:.3e} m; sag at the peak load {:.3e} m; load ratio {:.2}; {})\n",
-                r.estimate,
-                r.geometry_error,
-                r.elastic_error,
-                r.window,
-                r.window_difference,
-                r.sag_at_peak_load,
-                r.load_ratio,
-                r.method
-            )
+                "* rigid: {:.3e} m = geometry {:.3e} + elastic {:.3e} ({})\n",
+                r.estimate, r.geometry_error, r.elastic_error, r.method
+            );
+            for w in &r.windows {
+                s += &format!(
+                    "  * window {:.3} s: D difference {:.3e} m, max U {:.3e} J, load ratio {:.2}, \
+                     sag at the peak load {:.3e} m, estimate {:.3e} m\n",
+                    w.window,
+                    w.difference,
+                    w.strain_max,
+                    w.load_ratio,
+                    w.sag_at_peak_load,
+                    w.estimate
+                );
+            }
         }
         (None, Some(n)) => s += &format!("* rigid: {n}\n"),
         _ => {}
