@@ -600,31 +600,24 @@ pub fn choose(scene: &DynamicScene, a: &AutoFidelity, base: &std::path::Path) ->
     }
     let step_budget = a.step_fraction * tol;
     let c = 2f64.powf(TIME_ORDER) - 1.0;
-    let mut step = h0;
-    let mut e_step;
     {
         let t2 = track_at(l1, 2.0 * h0, &mut runs)?;
         let d = max_difference(&t_base, &t2).0;
-        e_step = d / c;
-        choice.step_search.push(StepEstimate {
-            level: l1,
-            step: h0,
-            estimate: e_step,
-        });
-        choice.step_search.push(StepEstimate {
-            level: l1,
-            step: 2.0 * h0,
-            estimate: d * (c + 1.0) / c,
-        });
-        if d * (c + 1.0) / c <= step_budget {
-            // Longer steps: keep doubling while the estimate allows it.
+        let (e0, e2) = (d / c, d * (c + 1.0) / c);
+        for (step, estimate) in [(h0, e0), (2.0 * h0, e2)] {
+            choice.step_search.push(StepEstimate {
+                level: l1,
+                step,
+                estimate,
+            });
+        }
+        if e2 <= step_budget {
+            // Longer steps: keep doubling while the estimate allows it (a failed run has an
+            // infinite difference and ends the search).
             let (mut prev, mut h) = (t2, 2.0 * h0);
-            step = h;
-            e_step = d * (c + 1.0) / c;
             for _ in 1..STEP_TRIES {
                 let tn = track_at(l1, 2.0 * h, &mut runs)?;
-                let dn = max_difference(&prev, &tn).0;
-                let en = dn * (c + 1.0) / c;
+                let en = max_difference(&prev, &tn).0 * (c + 1.0) / c;
                 choice.step_search.push(StepEstimate {
                     level: l1,
                     step: 2.0 * h,
@@ -634,24 +627,21 @@ pub fn choose(scene: &DynamicScene, a: &AutoFidelity, base: &std::path::Path) ->
                     break;
                 }
                 h *= 2.0;
-                step = h;
-                e_step = en;
                 prev = tn;
             }
-        } else if e_step > step_budget {
+        } else if e0 > step_budget {
+            // Shorter steps: halve until the estimate fits.
             let (mut fine_prev, mut h) = (t_base.clone(), h0);
             for _ in 0..STEP_TRIES {
                 let tn = track_at(l1, h / 2.0, &mut runs)?;
-                let dn = max_difference(&tn, &fine_prev).0;
                 h /= 2.0;
-                step = h;
-                e_step = dn / c;
+                let e = max_difference(&tn, &fine_prev).0 / c;
                 choice.step_search.push(StepEstimate {
                     level: l1,
                     step: h,
-                    estimate: e_step,
+                    estimate: e,
                 });
-                if e_step <= step_budget {
+                if e <= step_budget {
                     break;
                 }
                 fine_prev = tn;
@@ -661,7 +651,6 @@ pub fn choose(scene: &DynamicScene, a: &AutoFidelity, base: &std::path::Path) ->
     choice.step_level = Some(l1);
     // The mesh levels are judged with the smallest step error the search offers (the step is
     // then the longest whose estimate fits what the mesh leaves, at most step_fraction × tol).
-    let _ = (step, e_step);
     let e_step = choice
         .step_search
         .iter()
