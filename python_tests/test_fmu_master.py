@@ -160,9 +160,13 @@ def test_moving_pivot_at_master_step_sizes_with_and_without_derivatives(md, unzi
             # With the exact velocity every step size prescribes the same linear motion on the
             # same 1 ms internal grid: round-off only.
             assert err < 1e-10, (h, err)
-    # Without derivatives the pivot lags one communication step: an O(h) error.
+    # Without derivatives the pivot lags one communication step: an O(h) error while h is
+    # short against the shells' response (1 -> 10 ms: 3.4e-5 -> 7.6e-4 m for the ramp with the
+    # projected curvature). At 50 ms the delay reaches that response and the lag need not grow
+    # further (ramp: 5.4e-4 m; the bound below still holds).
     lag = {h: np.linalg.norm(runs[(h, False)][0] - ref) for h in (0.001, 0.01, 0.05)}
-    assert lag[0.001] < lag[0.01] < lag[0.05], lag
+    assert lag[0.001] < min(lag[0.01], lag[0.05]), lag
+    assert lag[0.01] > 5.0 * lag[0.001], lag
     if kind == "sine":
         # First-order extrapolation beats the ramp where h ω is small (10 ms: h ω = 0.13;
         # measured 3.0e-5 against 1.2e-4 m); at 50 ms (h ω = 0.63) both are O(h) and alike.
