@@ -44,12 +44,11 @@ fn octant_input(n: usize) -> BodyInput {
         Rule::Cells { .. } => Rule::Cells { degree: 4 },
         r => r,
     };
-    let mass_table = body.basis.table(&rule).unwrap();
     BodyInput {
         name: b.name.clone(),
         areal_density: b.material.density.unwrap() * b.material.thickness,
         placement: Rigid::IDENTITY,
-        mass_table,
+        mass_rule: rule,
         body,
     }
 }

@@ -198,57 +198,53 @@ fn projected_element(
 }
 
 impl BasisTable {
-    /// Evaluates `basis` at the points of `rule` on every element (in parallel).
-    /// `rk` is the same basis when it is RKDMS, to record cond(D).
-    pub fn build(basis: &dyn Basis, rk: Option<&Rk>, rule: &Rule) -> Result<BasisTable> {
-        let mesh = basis.mesh();
-        let eval = |bp: &mut BasisPoint, t: usize, p: &Vec2, conds: &mut Vec<f64>| -> Result<()> {
+    /// The rows of element `t` at `rule` (`rk`: the same basis when it is RKDMS, to record
+    /// cond(D)).
+    fn element_data(
+        basis: &dyn Basis,
+        rk: Option<&Rk>,
+        rule: &Rule,
+        bp: &mut BasisPoint,
+        t: usize,
+    ) -> Result<ElemData> {
+        let eval = |bp: &mut BasisPoint, p: &Vec2, conds: &mut Vec<f64>| -> Result<()> {
             match rk {
                 Some(rk) => conds.push(rk.eval_with_cond(t, p, bp)?),
                 None => basis.eval(t, p, bp)?,
             }
             Ok(())
         };
-        let element = |bp: &mut BasisPoint, t: usize| -> Result<ElemData> {
-            let tri = mesh.triangle_points(t);
-            if let Some(order) = rule.hessian_projection() {
-                return projected_element(
-                    bp,
-                    t,
-                    &tri,
-                    order,
-                    rule,
-                    &|bp, p, c| eval(bp, t, p, c),
-                    &basis.break_segments(t),
-                );
-            }
-            let segs = if rule.uses_cells() {
-                basis.break_segments(t)
-            } else {
-                Vec::new()
-            };
-            let mut d = ElemData::default();
-            points(rule, &tri, &segs, &mut d.qps)?;
-            for q in &d.qps {
-                eval(bp, t, &q.p, &mut d.conds)?;
-                d.node.extend_from_slice(&bp.nodes);
-                d.value.extend_from_slice(&bp.value);
-                d.grad.extend_from_slice(&bp.grad);
-                d.hess.extend_from_slice(&bp.hess);
-                d.fn_end.push(d.node.len() as u32);
-            }
-            d.nodes = d.node.clone();
-            d.nodes.sort_unstable();
-            d.nodes.dedup();
-            Ok(d)
+        let tri = basis.mesh().triangle_points(t);
+        if let Some(order) = rule.hessian_projection() {
+            return projected_element(bp, t, &tri, order, rule, &eval, &basis.break_segments(t));
+        }
+        let segs = if rule.uses_cells() {
+            basis.break_segments(t)
+        } else {
+            Vec::new()
         };
-        let mut tab = BasisTable {
-            elem_qp: vec![0],
-            qp_fn: vec![0],
-            max_cond: 1.0,
-            median_cond: 1.0,
-            ..Default::default()
-        };
+        let mut d = ElemData::default();
+        points(rule, &tri, &segs, &mut d.qps)?;
+        for q in &d.qps {
+            eval(bp, &q.p, &mut d.conds)?;
+            d.node.extend_from_slice(&bp.nodes);
+            d.value.extend_from_slice(&bp.value);
+            d.grad.extend_from_slice(&bp.grad);
+            d.hess.extend_from_slice(&bp.hess);
+            d.fn_end.push(d.node.len() as u32);
+        }
+        d.nodes = d.node.clone();
+        d.nodes.sort_unstable();
+        d.nodes.dedup();
+        Ok(d)
+    }
+
+    /// Evaluates `basis` at the points of `rule` on every element (in parallel).
+    /// `rk` is the same basis when it is RKDMS, to record cond(D).
+    pub fn build(basis: &dyn Basis, rk: Option<&Rk>, rule: &Rule) -> Result<BasisTable> {
+        let mesh = basis.mesh();
+        let element = |bp: &mut BasisPoint, t: usize| Self::element_data(basis, rk, rule, bp, t);
+        let mut tab = BasisTable::empty();
         let mut conds = Vec::new();
         let ne = mesh.num_triangles();
         // Batches of elements in parallel, appended in element order: the per-element rows
@@ -271,6 +267,43 @@ impl BasisTable {
             tab.median_cond = conds[conds.len() / 2];
         }
         Ok(tab)
+    }
+
+    fn empty() -> BasisTable {
+        BasisTable {
+            elem_qp: vec![0],
+            qp_fn: vec![0],
+            max_cond: 1.0,
+            median_cond: 1.0,
+            ..Default::default()
+        }
+    }
+
+    /// Streams the table of `basis` at `rule` in batches of consecutive elements: `f(start,
+    /// batch)` sees a table of elements `start..start + batch.num_elements()` (numbered from 0
+    /// in the batch), which is dropped afterwards. For integrals needed once (the mass matrix
+    /// at `cells-deg4`, hundreds of points per element) without holding the whole table.
+    pub fn for_each_batch(
+        basis: &dyn Basis,
+        rule: &Rule,
+        mut f: impl FnMut(usize, &BasisTable) -> Result<()>,
+    ) -> Result<()> {
+        let ne = basis.mesh().num_triangles();
+        for start in (0..ne).step_by(BATCH) {
+            let end = (start + BATCH).min(ne);
+            let data: Vec<Result<ElemData>> = (start..end)
+                .into_par_iter()
+                .map_init(BasisPoint::default, |bp, t| {
+                    Self::element_data(basis, None, rule, bp, t)
+                })
+                .collect();
+            let mut tab = BasisTable::empty();
+            for d in data {
+                tab.append(&d?);
+            }
+            f(start, &tab)?;
+        }
+        Ok(())
     }
 
     fn append(&mut self, d: &ElemData) {

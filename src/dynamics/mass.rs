@@ -47,13 +47,45 @@ impl MassMatrix {
     /// Assembles `ρh ∫ N_a N_b dA₀` with the points of `mass_table` (built on the same basis as
     /// the model). Every entry must fall in the model's pattern.
     pub fn new(model: &ShellModel, mass_table: &BasisTable, areal_density: f64) -> Result<Self> {
+        let mut asm = Self::start(model, areal_density)?;
+        Self::accumulate(model, mass_table, 0, areal_density, &mut asm)?;
+        Ok(Self::finish(asm, areal_density))
+    }
+
+    /// As [`MassMatrix::new`], with the basis evaluated at `rule` batch by batch
+    /// ([`BasisTable::for_each_batch`]): the table of a cell rule (hundreds of points per
+    /// element) never exists for all elements at once.
+    pub fn from_rule(
+        model: &ShellModel,
+        basis: &dyn crate::basis::Basis,
+        rule: &crate::quadrature::Rule,
+        areal_density: f64,
+    ) -> Result<Self> {
+        let mut asm = Self::start(model, areal_density)?;
+        BasisTable::for_each_batch(basis, rule, |start, tab| {
+            Self::accumulate(model, tab, start, areal_density, &mut asm)
+        })?;
+        Ok(Self::finish(asm, areal_density))
+    }
+
+    fn start(model: &ShellModel, areal_density: f64) -> Result<Assembler> {
         if !(areal_density.is_finite() && areal_density > 0.0) {
             return Err(Error::Input(format!(
                 "mass: areal density rho*h = {areal_density} must be positive and finite"
             )));
         }
-        let pattern = model.pattern().clone();
-        let mut asm = Assembler::new(pattern.clone());
+        Ok(Assembler::new(model.pattern().clone()))
+    }
+
+    /// Adds the elements of `mass_table` (element `i` of the table is element `first + i`).
+    fn accumulate(
+        model: &ShellModel,
+        mass_table: &BasisTable,
+        first: usize,
+        areal_density: f64,
+        asm: &mut Assembler,
+    ) -> Result<()> {
+        let pattern = asm.pattern().clone();
         let vals = asm.values_mut();
         let mut loc: Vec<f64> = Vec::new();
         for t in 0..mass_table.num_elements() {
@@ -79,7 +111,8 @@ impl MassMatrix {
                         let (r, s) = (3 * a as usize + c, 3 * b as usize + c);
                         let p = pattern.position(r, s).ok_or_else(|| {
                             Error::Linalg(format!(
-                                "mass: entry (node {a}, node {b}) of element {t} is not in the stiffness pattern"
+                                "mass: entry (node {a}, node {b}) of element {} is not in the stiffness pattern",
+                                first + t
                             ))
                         })?;
                         vals[p] += m;
@@ -87,6 +120,11 @@ impl MassMatrix {
                 }
             }
         }
+        Ok(())
+    }
+
+    fn finish(asm: Assembler, areal_density: f64) -> Self {
+        let pattern = asm.pattern().clone();
         let (mut node_ptr, mut node_col, mut node_val) = (vec![0], Vec::new(), Vec::new());
         let vals = asm.values();
         for a in 0..pattern.num_nodes() {
@@ -99,13 +137,13 @@ impl MassMatrix {
             }
             node_ptr.push(node_col.len());
         }
-        Ok(MassMatrix {
+        MassMatrix {
             asm,
             areal_density,
             node_ptr,
             node_col,
             node_val,
-        })
+        }
     }
 
     /// `y = M x`.

@@ -16,10 +16,10 @@
 use super::inputs::Trajectory;
 use super::joints::{BodyPoint, ConstraintRows, Joint};
 use super::mass::MassMatrix;
-use crate::basis::table::BasisTable;
 use crate::error::{Error, Result};
 use crate::integrator::{DynamicSystem, MatrixCoefficients, Observation};
 use crate::linalg::{Assembler, SpdSolver};
+use crate::quadrature::Rule;
 use crate::scene::common::Body;
 use crate::shell::model::ShellModel;
 use rayon::prelude::*;
@@ -59,7 +59,8 @@ pub struct ShellBody {
     pub q0: Vec<f64>,
     /// Consistent gravity load `f_g = M (g, g, …)` (N).
     pub gravity_load: Vec<f64>,
-    mass_table: BasisTable,
+    /// Rule of the mass integral (the matrix is rebuilt by [`Multibody::set_reference`]).
+    mass_rule: Rule,
     ktan: Assembler,
     work: Assembler,
     solver: Option<SpdSolver>,
@@ -131,8 +132,8 @@ pub struct BodyInput {
     /// ρh (kg/m²).
     pub areal_density: f64,
     pub placement: Rigid,
-    /// Table for the mass integral (same basis as the body).
-    pub mass_table: BasisTable,
+    /// Rule of the mass integral on the body's basis (evaluated batch by batch, never stored).
+    pub mass_rule: Rule,
 }
 
 impl Multibody {
@@ -146,7 +147,8 @@ impl Multibody {
         let mut offset = 0;
         for inp in inputs {
             let model = &inp.body.model;
-            let mass = MassMatrix::new(model, &inp.mass_table, inp.areal_density)?;
+            let mass =
+                MassMatrix::from_rule(model, inp.body.basis(), &inp.mass_rule, inp.areal_density)?;
             let nd = model.num_dofs();
             let mut q0 = Vec::with_capacity(nd);
             for x in &model.x0 {
@@ -165,7 +167,7 @@ impl Multibody {
                 offset,
                 q0,
                 gravity_load,
-                mass_table: inp.mass_table,
+                mass_rule: inp.mass_rule,
                 ktan: Assembler::new(pattern.clone()),
                 work: Assembler::new(pattern),
                 solver: None,
@@ -278,7 +280,8 @@ impl Multibody {
             let model = ShellModel::new(old.table.clone(), x0, *old.material())
                 .and_then(|m| m.with_membrane_strain(old.membrane_strain(), b.body.basis()))
                 .map_err(|e| Error::Input(format!("body {}: {e}", b.name)))?;
-            let mass = MassMatrix::new(&model, &b.mass_table, b.mass.areal_density)?;
+            let mass =
+                MassMatrix::from_rule(&model, b.body.basis(), &b.mass_rule, b.mass.areal_density)?;
             let nd = model.num_dofs();
             let mut gvec = vec![0.0; nd];
             for a in 0..model.num_nodes() {

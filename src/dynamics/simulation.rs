@@ -169,14 +169,13 @@ impl Simulation {
                     r => r,
                 },
             };
-            let mass_table = body.basis.table(&rule)?;
             let areal = bs.material.density.unwrap() * bs.material.thickness;
             inputs.push(BodyInput {
                 name: bs.name.clone(),
                 body,
                 areal_density: areal,
                 placement: Rigid::IDENTITY,
-                mass_table,
+                mass_rule: rule,
             });
         }
         let point = |inputs: &[BodyInput], p: &PointSpec, what: &str| -> Result<BodyPoint> {
