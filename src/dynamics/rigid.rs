@@ -345,6 +345,28 @@ impl RigidPendulum {
         }
     }
 
+    /// Force of the pivot on the pendulum at A (N): Σ_b m_b (a_b − g), with the centroid
+    /// accelerations a_b = J_v u' + a⁰_b of the equations of motion.
+    pub fn pivot_reaction(&self, s: &RigidState) -> Vector3<f64> {
+        let k = self.kin(s);
+        let js = self.jacobians(&k);
+        let (wd, thdd) = self.accelerations(s);
+        let ud = Vector4::new(wd[0], wd[1], wd[2], thdd);
+        let w1 = s.omega;
+        let a1 = js[0].0 * ud + w1.cross(&w1.cross(&k.rho1));
+        let mut r = self.body1.mass * (a1 - self.gravity);
+        if let Some(h) = &self.hinge {
+            let w2 = w1 + s.theta_dot * k.n;
+            let al2 = s.theta_dot * w1.cross(&k.n);
+            let a2 = js[1].0 * ud
+                + w1.cross(&w1.cross(&k.rho_b))
+                + al2.cross(&k.r)
+                + w2.cross(&w2.cross(&k.r));
+            r += h.body.mass * (a2 - self.gravity);
+        }
+        r
+    }
+
     /// Kinetic energy ½ uᵀ M u (J).
     pub fn kinetic(&self, s: &RigidState) -> f64 {
         let u = Self::velocities(s);
@@ -458,5 +480,40 @@ mod tests {
             "{ev:?}"
         );
         assert!((d - Vector3::new(0.5 * 6f64.sqrt(), 0.0, 0.0)).norm() < 1e-14);
+    }
+
+    #[test]
+    fn pivot_reaction_is_the_rate_of_momentum_minus_gravity() {
+        let (p, _) = RigidPendulum::octant_double_pendulum(0.5, 7810.0 * 0.01, 9.81);
+        let h = p.hinge.unwrap();
+        let s = p.advance(&RigidState::rest(0.0), 0.2, 1e-4);
+        let dt = 1e-4;
+        let centroids = |s: &RigidState| {
+            (
+                p.point_position(s, 1, p.body1.centroid),
+                p.point_position(s, 2, h.body.centroid),
+            )
+        };
+        // Second differences of the centroids about t = 0.2 s: forward dt from s, and backward
+        // dt by running the time-reversed state (reversed velocities) forward.
+        let fwd = p.advance(&s, 0.2 + dt, 1e-5);
+        let mut rev = s;
+        rev.omega = -rev.omega;
+        rev.theta_dot = -rev.theta_dot;
+        let bwd = {
+            let mut b = p.advance(&rev, 0.2 + dt, 1e-5);
+            b.omega = -b.omega;
+            b.theta_dot = -b.theta_dot;
+            b
+        };
+        let (x1, y1) = centroids(&fwd);
+        let (x0, y0) = centroids(&s);
+        let (xm, ym) = centroids(&bwd);
+        let acc =
+            |p1: Vector3<f64>, p0: Vector3<f64>, pm: Vector3<f64>| (p1 - 2.0 * p0 + pm) / (dt * dt);
+        let fd = p.body1.mass * (acc(x1, x0, xm) - p.gravity)
+            + h.body.mass * (acc(y1, y0, ym) - p.gravity);
+        let r = p.pivot_reaction(&s);
+        assert!((r - fd).norm() < 1e-5 * r.norm(), "{r} vs {fd}");
     }
 }

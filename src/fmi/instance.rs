@@ -3,8 +3,8 @@
 
 use super::logging::{self, LogSink};
 use super::model::{
-    CoSimModel, InputSignal, Outputs, Overrides, SceneDefaults, StepInputs, build_model,
-    scene_defaults,
+    Chosen, CoSimModel, FidelityRequest, InputSignal, Outputs, Overrides, SceneDefaults,
+    StepInputs, build_model_with, scene_defaults,
 };
 use super::state_machine::State;
 use super::types::*;
@@ -53,6 +53,12 @@ pub struct Values {
     pub derivatives: [[f64; 6]; MAX_INPUT_DERIVATIVE_ORDER],
     /// Highest derivative order set for the next step (0: none).
     pub derivative_order: usize,
+    /// `fidelity` (None: 0, flexible).
+    #[serde(default)]
+    pub fidelity: Option<i32>,
+    /// position_tolerance, horizon.
+    #[serde(default)]
+    pub fidelity_reals: [Option<f64>; 2],
 }
 
 impl Values {
@@ -84,6 +90,30 @@ impl Values {
         }
     }
 
+    /// The fidelity parameters, unset ones at their declared start values.
+    fn fidelity_request(&self) -> FidelityRequest {
+        let real = |i: usize| {
+            self.fidelity_reals[i].unwrap_or_else(|| {
+                let v = variables::VARIABLES
+                    .iter()
+                    .find(|v| v.slot == Slot::FidelityReal(i))
+                    .expect("every fidelity real is in the table");
+                match v.start {
+                    Start::Real(x) => x,
+                    _ => unreachable!("fidelity reals start at a Real"),
+                }
+            })
+        };
+        match self.fidelity.unwrap_or(0) {
+            1 => FidelityRequest::Rigid,
+            2 => FidelityRequest::Auto {
+                position_tolerance: real(0),
+                horizon: real(1),
+            },
+            _ => FidelityRequest::Flexible,
+        }
+    }
+
     /// The inputs of the next step: an input moves when the master set it or its derivatives.
     fn step_inputs(&self, pivot_now: [f64; 3], force_now: [f64; 3]) -> StepInputs {
         let signal = |base: usize, now: [f64; 3]| {
@@ -112,6 +142,8 @@ impl Values {
 pub struct BuildConfig {
     pub scene: PathBuf,
     pub overrides: Overrides,
+    #[serde(default)]
+    pub fidelity: FidelityRequest,
 }
 
 /// The FMI-side part of an FMU state.
@@ -125,6 +157,9 @@ pub struct FmiSaved {
     pub terminated: bool,
     pub last_successful_time: f64,
     pub built: Option<BuildConfig>,
+    /// What `built` chose (so that restoring `auto` does not estimate again).
+    #[serde(default)]
+    pub chosen: Option<Chosen>,
 }
 
 /// An FMU state as handed to the master (`fmi2FMUstate` points to one).
@@ -149,6 +184,7 @@ pub struct Instance {
     stop_time: Option<f64>,
     model: Option<Box<dyn CoSimModel>>,
     built: Option<BuildConfig>,
+    chosen: Option<Chosen>,
     /// The selected scene's values (for the getters of unset parameters), by scene path.
     defaults: Option<(PathBuf, SceneDefaults)>,
     outputs: Outputs,
@@ -160,7 +196,7 @@ pub struct Instance {
     panic_on_step: bool,
 }
 
-fn out_value(o: &Outputs, k: Out) -> f64 {
+fn out_value(o: &Outputs, c: Option<&Chosen>, k: Out) -> f64 {
     match k {
         Out::PosA(i) => o.pos_a[i],
         Out::PosB(i) => o.pos_b[i],
@@ -175,6 +211,10 @@ fn out_value(o: &Outputs, k: Out) -> f64 {
         Out::ConstraintViolation => o.constraint_violation,
         Out::NewtonIterations => o.newton_iterations as f64,
         Out::Steps => o.steps as f64,
+        Out::ChosenModel => c.map_or(0.0, |c| c.rigid as i32 as f64),
+        Out::ChosenLevel => c.map_or(0.0, |c| c.mesh_level() as f64),
+        Out::ChosenStep => c.map_or(0.0, |c| c.step),
+        Out::EstimatedError => c.and_then(|c| c.estimate).unwrap_or(-1.0),
     }
 }
 
@@ -229,6 +269,7 @@ impl Instance {
             stop_time: None,
             model: None,
             built: None,
+            chosen: None,
             defaults: None,
             outputs: Outputs::default(),
             terminated: false,
@@ -252,6 +293,7 @@ impl Instance {
         self.stop_time = None;
         self.model = None;
         self.built = None;
+        self.chosen = None;
         self.defaults = None;
         self.outputs = Outputs::default();
         self.terminated = false;
@@ -331,30 +373,44 @@ impl Instance {
         let cfg = BuildConfig {
             scene: self.scene_path()?,
             overrides: self.values.overrides(pivot),
+            fidelity: self.values.fidelity_request(),
         };
         if self.model.is_some() && self.built.as_ref() == Some(&cfg) {
             return Ok(());
         }
-        self.build(cfg)
+        self.build(cfg, None)
     }
 
-    fn build(&mut self, cfg: BuildConfig) -> Res<()> {
+    /// `hint`: the choice saved with an FMU state of the same configuration.
+    fn build(&mut self, cfg: BuildConfig, hint: Option<&Chosen>) -> Res<()> {
         self.model = None;
         self.built = None;
-        let m = build_model(&cfg.scene, &cfg.overrides)
+        self.chosen = None;
+        let t0 = std::time::Instant::now();
+        let (m, chosen) = build_model_with(&cfg.scene, &cfg.overrides, &cfg.fidelity, hint)
             .map_err(|e| Fail::Error(format!("cannot build the model: {e}")))?;
         self.log.log(
             fmi2OK,
             logging::EVENTS,
             &format!(
-                "model built from {} ({} DOFs)",
+                "model built from {} ({} DOFs; fidelity {:?}: {}, mesh level {}, step {} s{}; {:.2} s)",
                 cfg.scene.display(),
-                m.num_dofs()
+                m.num_dofs(),
+                cfg.fidelity,
+                if chosen.rigid { "rigid" } else { "flexible" },
+                chosen.mesh_level(),
+                chosen.step,
+                chosen
+                    .estimate
+                    .map(|e| format!(", estimated error {e:.3e} m"))
+                    .unwrap_or_default(),
+                t0.elapsed().as_secs_f64()
             ),
         );
         self.outputs = m.outputs();
         self.model = Some(m);
         self.built = Some(cfg);
+        self.chosen = Some(chosen);
         Ok(())
     }
 
@@ -392,6 +448,7 @@ impl Instance {
         for (slot, x) in todo {
             match slot {
                 Slot::RealParam(i) => self.values.reals[i] = Some(x),
+                Slot::FidelityReal(i) => self.values.fidelity_reals[i] = Some(x),
                 Slot::Input(i) => self.values.inputs[i] = Some(x),
                 _ => unreachable!("only real parameters and inputs pass check_settable"),
             }
@@ -412,16 +469,21 @@ impl Instance {
             }
             let v = var(vr, Type::Integer)?;
             self.check_settable(v)?;
-            if !MESH_LEVELS.contains(&x) {
+            if v.slot == Slot::Fidelity {
+                variables::check_fidelity(x).map_err(Fail::Arg)?;
+            } else if !MESH_LEVELS.contains(&x) {
                 return Err(Fail::Arg(format!(
                     "variable {}: value {x} is out of range {MESH_LEVELS:?}",
                     v.name
                 )));
             }
-            todo.push(x);
+            todo.push((v.slot, x));
         }
-        for x in todo {
-            self.values.mesh_level = Some(x);
+        for (slot, x) in todo {
+            match slot {
+                Slot::Fidelity => self.values.fidelity = Some(x),
+                _ => self.values.mesh_level = Some(x),
+            }
         }
         Ok(fmi2OK)
     }
@@ -501,7 +563,11 @@ impl Instance {
                     Some(x) => x,
                     None => self.unset_value(v)?,
                 },
-                Slot::Out(k) => out_value(o.as_ref().unwrap(), k),
+                Slot::FidelityReal(i) => match self.values.fidelity_reals[i] {
+                    Some(x) => x,
+                    None => self.unset_value(v)?,
+                },
+                Slot::Out(k) => out_value(o.as_ref().unwrap(), self.chosen.as_ref(), k),
                 _ => unreachable!("real variables only"),
             };
         }
@@ -524,7 +590,9 @@ impl Instance {
                     Some(n) => n,
                     None => self.unset_value(v)? as i32,
                 },
-                Slot::Out(k) => out_value(o.as_ref().unwrap(), k).min(i32::MAX as f64) as i32,
+                Slot::Fidelity => self.values.fidelity.unwrap_or(0),
+                Slot::Out(k) => out_value(o.as_ref().unwrap(), self.chosen.as_ref(), k)
+                    .min(i32::MAX as f64) as i32,
                 _ => unreachable!("integer variables only"),
             };
         }
@@ -658,6 +726,7 @@ impl Instance {
                 terminated: self.terminated,
                 last_successful_time: self.last_successful_time,
                 built: self.built.clone(),
+                chosen: self.chosen,
             },
             model,
         })
@@ -676,7 +745,7 @@ impl Instance {
         match (&s.model, &s.fmi.built) {
             (Some(bytes), Some(cfg)) => {
                 if self.model.is_none() || self.built.as_ref() != Some(cfg) {
-                    self.build(cfg.clone())?;
+                    self.build(cfg.clone(), s.fmi.chosen.as_ref())?;
                 }
                 let m = self.model.as_mut().expect("built above");
                 if m.num_dofs() as u64 != s.num_dofs {
@@ -692,6 +761,7 @@ impl Instance {
             (None, _) => {
                 self.model = None;
                 self.built = None;
+                self.chosen = None;
                 self.outputs = Outputs::default();
             }
             (Some(_), None) => {

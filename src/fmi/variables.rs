@@ -37,6 +37,10 @@ pub enum Slot {
     RealParam(usize),
     MeshLevel,
     Scene,
+    /// The fidelity mode (Integer, [`FIDELITY_MODES`]).
+    Fidelity,
+    /// Index into the fidelity reals (order of [`FIDELITY_REALS`]).
+    FidelityReal(usize),
     /// 0..3: pivot A xyz, 3..6: force at D xyz.
     Input(usize),
     Out(Out),
@@ -57,6 +61,11 @@ pub enum Out {
     ConstraintViolation,
     NewtonIterations,
     Steps,
+    /// What was built at initialization (fixed after ExitInitializationMode).
+    ChosenModel,
+    ChosenLevel,
+    ChosenStep,
+    EstimatedError,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -307,6 +316,55 @@ pub const VARIABLES: &[Variable] = &[
         Out::Steps,
         "internal time steps of the last doStep",
     ),
+    Variable {
+        name: "fidelity",
+        ty: Type::Integer,
+        causality: Causality::Parameter,
+        slot: Slot::Fidelity,
+        start: Start::Integer(0),
+        unit: None,
+        description: "model chosen at initialization: 0 = flexible (the scene's shells at mesh_level and max_step), 1 = rigid (rigid bodies with the mass properties of the discrete shells at mesh_level, RK4 at 1e-4 s; pivot held, no force at D, U_strain = 0), 2 = auto (the cheapest of rigid and flexible levels and steps whose estimated error of D stays within position_tolerance over horizon; estimating runs at ExitInitializationMode and takes seconds)",
+    },
+    Variable {
+        name: "position_tolerance",
+        ty: Type::Real,
+        causality: Causality::Parameter,
+        slot: Slot::FidelityReal(0),
+        start: Start::Real(1e-2),
+        unit: Some("m"),
+        description: "fidelity = auto: tolerance on max_t |x_D - x_D,true| over horizon, > 0 (the other settings from the scene's fidelity.auto block, if any)",
+    },
+    Variable {
+        name: "horizon",
+        ty: Type::Real,
+        causality: Causality::Parameter,
+        slot: Slot::FidelityReal(1),
+        start: Start::Real(1.0),
+        unit: Some("s"),
+        description: "fidelity = auto: time span from the start over which position_tolerance holds, > 0",
+    },
+    iout(
+        "chosen_model",
+        Out::ChosenModel,
+        "model built at initialization: 0 = flexible, 1 = rigid",
+    ),
+    iout(
+        "chosen_mesh_level",
+        Out::ChosenLevel,
+        "mesh level n of the built flexible model (0 for rigid, and where the bodies differ)",
+    ),
+    out(
+        "chosen_step",
+        Out::ChosenStep,
+        "s",
+        "maximum internal time step of the built model",
+    ),
+    out(
+        "estimated_error",
+        Out::EstimatedError,
+        "m",
+        "fidelity = auto: estimated max_t |x_D - x_D,true| of the chosen model over horizon; -1 when not estimated (flexible, rigid)",
+    ),
 ];
 
 /// An FMI 3.0 array variable (`<Float64>` with `<Dimension start="3"/>`): a 3-vector whose
@@ -464,6 +522,7 @@ pub fn check_real(var: &Variable, v: f64) -> Result<(), String> {
             "tolerance" => v > 0.0 && v < 1.0,
             _ => v > 0.0,
         },
+        Slot::FidelityReal(_) => v > 0.0,
         _ => true,
     };
     if ok {
@@ -477,6 +536,7 @@ pub fn check_real(var: &Variable, v: f64) -> Result<(), String> {
                 "tolerance" => "(0, 1)",
                 _ => "(0, inf)",
             },
+            Slot::FidelityReal(_) => "(0, inf)",
             _ => "",
         };
         Err(format!(
@@ -504,6 +564,25 @@ pub fn scene_value(var: &Variable, d: &crate::scene::dynamic::Overrides) -> Opti
         Slot::MeshLevel => d.mesh_level.map(|n| n as f64),
         Slot::Input(i) if i < 3 => d.pivot.map(|p| p[i]),
         _ => None,
+    }
+}
+
+/// The fidelity modes of the `fidelity` parameter, by value: 0 flexible (the default: the
+/// scene's shells as given), 1 rigid, 2 auto. An Integer rather than an Enumeration or a String
+/// so that one table validates in FMI 2.0 and 3.0 alike.
+pub const FIDELITY_MODES: [&str; 3] = ["flexible", "rigid", "auto"];
+
+/// The real fidelity parameters in the order of [`Slot::FidelityReal`] (both must be > 0).
+pub const FIDELITY_REALS: [&str; 2] = ["position_tolerance", "horizon"];
+
+/// Range check of a `fidelity` value; the message names the variable, the value and the modes.
+pub fn check_fidelity(x: i32) -> Result<(), String> {
+    if (0..FIDELITY_MODES.len() as i32).contains(&x) {
+        Ok(())
+    } else {
+        Err(format!(
+            "variable fidelity: value {x} is not a fidelity mode (0 = flexible, 1 = rigid, 2 = auto)"
+        ))
     }
 }
 
