@@ -407,6 +407,18 @@ impl Instance {
                 t0.elapsed().as_secs_f64()
             ),
         );
+        if chosen.met == Some(false) {
+            self.log.log(
+                fmi2Warning,
+                logging::WARNING,
+                &format!(
+                    "fidelity auto: no candidate meets the tolerance {:?}: the finest candidate runs (mesh level {}, estimated error {:.3e} m)",
+                    cfg.fidelity,
+                    chosen.mesh_level(),
+                    chosen.estimate.unwrap_or(f64::NAN)
+                ),
+            );
+        }
         self.outputs = m.outputs();
         self.model = Some(m);
         self.built = Some(cfg);

@@ -124,6 +124,10 @@ pub struct Chosen {
     pub step: f64,
     /// The estimate of `fidelity = auto` (m).
     pub estimate: Option<f64>,
+    /// `fidelity = auto`: whether the estimate is within the tolerance (if not, the finest
+    /// candidate runs and the FMU logs a warning).
+    #[serde(default)]
+    pub met: Option<bool>,
 }
 
 impl Chosen {
@@ -144,6 +148,7 @@ fn flexible(
         level: d.parameters().mesh_level.unwrap_or(0),
         step: d.integrator.step,
         estimate,
+        met: None,
     };
     Ok((Box::new(ShellPendulum { sim }), chosen))
 }
@@ -154,6 +159,7 @@ fn rigid(model: RigidModel, level: usize, estimate: Option<f64>) -> (Box<dyn CoS
         level,
         step: RIGID_STEP,
         estimate,
+        met: None,
     };
     (Box::new(RigidFmuModel::new(model)), chosen)
 }
@@ -186,6 +192,7 @@ pub fn build_model_with(
             level: 0,
             step,
             estimate: None,
+            met: None,
         };
         return Ok((Box::new(m), chosen));
     }
@@ -241,16 +248,15 @@ pub fn build_model_with(
             let c = crate::dynamics::fidelity::choose(&d, &a, base)
                 .map_err(|e| Error::Input(format!("{origin}: fidelity auto: {e}")))?;
             let level = c.level.unwrap_or(a.levels[0]);
-            if let Some(w) = &c.warning {
-                eprintln!("rkdms FMU: fidelity auto: {w}");
-            }
-            match c.rigid_model {
-                Some(m) => Ok(rigid(m, level, Some(c.estimate))),
+            let (m, mut chosen) = match c.rigid_model {
+                Some(m) => rigid(m, level, Some(c.estimate)),
                 None => {
                     let s = crate::dynamics::fidelity::level_scene(&d, level, c.step)?;
-                    flexible(&s, base, Some(c.estimate))
+                    flexible(&s, base, Some(c.estimate))?
                 }
-            }
+            };
+            chosen.met = Some(c.met);
+            Ok((m, chosen))
         }
     }
 }
