@@ -36,14 +36,14 @@
 //! and in `fidelity.md`) and runs the finest candidate: the double pendulum after its first swing
 //! is such a case (n = 4 and n = 8 differ by 0.12 m in z_D after 1 s).
 
-use super::rigid::{Hinge, RigidBody, RigidPendulum, RigidState};
+use super::rigid::{Hinge, RigidPendulum, RigidState};
 use super::simulation::Simulation;
 use crate::error::{Error, Result};
 use crate::output::CsvWriter;
 use crate::plot::{Chart, Scale, Series};
 use crate::scene::RunOptions;
 use crate::scene::dynamic::{AutoFidelity, DynamicScene, Fidelity, Overrides};
-use nalgebra::{Matrix3, Vector3};
+use nalgebra::Vector3;
 use serde::Serialize;
 use serde_json::json;
 use std::time::Instant;
@@ -170,21 +170,7 @@ impl RigidModel {
             )));
         }
         let q = &sim.raw_state().q;
-        let body = |k: usize| {
-            let b = &sim.mb.bodies[k];
-            let x: Vec<[f64; 3]> = q[b.offset..b.offset + b.num_dofs()]
-                .chunks_exact(3)
-                .map(|c| [c[0], c[1], c[2]])
-                .collect();
-            let p = b.mass.properties(&x);
-            let c = Vector3::from(p.centroid);
-            let io = Matrix3::from_fn(|i, j| p.inertia[i][j]);
-            RigidBody {
-                mass: p.mass,
-                centroid: c,
-                inertia: io - p.mass * (Matrix3::identity() * c.norm_squared() - c * c.transpose()),
-            }
-        };
+        let body = |k: usize| sim.rigid_body(k);
         let pos = |k: usize| Vector3::from(sim.mb.point_position(&named[k], q));
         let hinge = (nb == 2).then(|| Hinge {
             body: body(named[3].body),

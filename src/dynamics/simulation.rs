@@ -548,6 +548,25 @@ impl Simulation {
         }
     }
 
+    /// Body `k` as a rigid body in the current configuration: its discrete mass, centroid and
+    /// inertia about the centroid (kg, m, kg m²), from the consistent mass matrix.
+    pub fn rigid_body(&self, k: usize) -> crate::dynamics::rigid::RigidBody {
+        use nalgebra::{Matrix3, Vector3};
+        let b = &self.mb.bodies[k];
+        let x: Vec<[f64; 3]> = self.st.q[b.offset..b.offset + b.num_dofs()]
+            .chunks_exact(3)
+            .map(|c| [c[0], c[1], c[2]])
+            .collect();
+        let p = b.mass.properties(&x);
+        let c = Vector3::from(p.centroid);
+        let io = Matrix3::from_fn(|i, j| p.inertia[i][j]);
+        crate::dynamics::rigid::RigidBody {
+            mass: p.mass,
+            centroid: c,
+            inertia: io - p.mass * (Matrix3::identity() * c.norm_squared() - c * c.transpose()),
+        }
+    }
+
     pub fn state(&self) -> SimState {
         SimState {
             version: SIM_STATE_VERSION,

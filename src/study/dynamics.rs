@@ -6,7 +6,7 @@
 //! Results go to `docs/study/dynamics.{json,md}` and charts; `--only` re-runs some sections and
 //! keeps the others from the saved JSON.
 
-use crate::dynamics::rigid::{Hinge, RigidBody, RigidPendulum, RigidState};
+use crate::dynamics::rigid::{Hinge, RigidPendulum, RigidState};
 use crate::dynamics::simulation::Simulation;
 use crate::error::{Error, Result};
 use crate::integrator::{Adaptive, ErrorEstimate, Predictor, Scheme, ToleranceScale};
@@ -1200,21 +1200,7 @@ pub fn discrete_rigid(sim: &Simulation) -> Result<(RigidPendulum, Vector3<f64>)>
         ));
     }
     let q = &sim.raw_state().q;
-    let body = |k: usize| {
-        let b = &sim.mb.bodies[k];
-        let x: Vec<[f64; 3]> = q[b.offset..b.offset + b.num_dofs()]
-            .chunks_exact(3)
-            .map(|c| [c[0], c[1], c[2]])
-            .collect();
-        let p = b.mass.properties(&x);
-        let c = Vector3::from(p.centroid);
-        let io = Matrix3::from_fn(|i, j| p.inertia[i][j]);
-        RigidBody {
-            mass: p.mass,
-            centroid: c,
-            inertia: io - p.mass * (Matrix3::identity() * c.norm_squared() - c * c.transpose()),
-        }
-    };
+    let body = |k: usize| sim.rigid_body(k);
     let pos = |k: usize| Vector3::from(sim.mb.point_position(&sim.named[k], q));
     let pend = RigidPendulum {
         pivot: pos(0),
