@@ -13,6 +13,10 @@
 //!   internal force and analytic tangent).
 //! * [`solver`]: Newton, load stepping, arc length and displacement control on a narrow
 //!   `StaticSystem` interface (used by the shell statics).
+//! * [`scene`]: scene files (description and validation; static scenes solved here).
+//! * [`dynamics`]: flexible multibody shells, the stepping API, dynamic scenes and fidelity.
+//! * [`runner`]: `rkdms run` of either kind of scene.
+//! * [`fmi`]: the FMI 2.0 / 3.0 co-simulation FMU of the double pendulum.
 //! * [`study`]: the measurements that choose defaults, and benchmarks.
 
 #![allow(clippy::needless_range_loop)] // index loops read closer to the formulas in numerical kernels
@@ -32,6 +36,7 @@ pub mod plate;
 pub mod plot;
 pub mod quadrature;
 pub mod rng;
+pub mod runner;
 pub mod scene;
 pub mod shell;
 pub mod solver;

@@ -555,7 +555,7 @@ fn run_scene(
         progress: !quiet && !json,
         resume,
     };
-    let summary = rkdms::scene::run(&scene, &opts)?;
+    let summary = rkdms::runner::run(&scene, &opts)?;
     if json {
         println!(
             "{}",

@@ -40,7 +40,7 @@ fn clamped(n: usize, accuracy: &str) -> String {
 const W_REF: f64 = 0.020245;
 
 fn run_text(text: &str, o: &RunOptions) -> rkdms::Result<serde_json::Value> {
-    scene::run(&scene::parse(text, "t.json")?, o)
+    rkdms::runner::run(&scene::parse(text, "t.json")?, o)
 }
 
 #[test]
@@ -169,7 +169,7 @@ fn bad_accuracy_blocks_are_named() {
 fn hemisphere_with_a_hole_meets_a_one_percent_probe_tolerance() {
     let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("scenes/hemisphere_hole_auto.json");
     let o = opts("hemisphere");
-    let s = scene::run(&scene::load(&path).unwrap(), &o).unwrap();
+    let s = rkdms::runner::run(&scene::load(&path).unwrap(), &o).unwrap();
     let a = &s["accuracy"];
     assert_eq!(a["reached"], true, "{a:#}");
     for (p, sze) in [("A", 4.067), ("B", 8.178)] {
@@ -252,7 +252,7 @@ fn the_stiff_pendulum_runs_rigid_within_the_tolerance_of_the_flexible_shells() {
     let (tol, t) = (5e-3, 0.3);
     let o = opts("stiff_auto");
     let auto = format!(r#"{{"auto": {{"position_tolerance": {tol}, "horizon": {t}}}}}"#);
-    let s = scene::run(
+    let s = rkdms::runner::run(
         &scene::Scene::Dynamic(dynamic(&pendulum(1e4, t, &auto))),
         &o,
     )
@@ -263,7 +263,7 @@ fn the_stiff_pendulum_runs_rigid_within_the_tolerance_of_the_flexible_shells() {
     let est = f["estimate"].as_f64().unwrap();
     assert!(est <= tol, "{f:#}");
     let r = opts("stiff_n4");
-    scene::run(&scene::Scene::Dynamic(dynamic(&pendulum(1e4, t, ""))), &r).unwrap();
+    rkdms::runner::run(&scene::Scene::Dynamic(dynamic(&pendulum(1e4, t, ""))), &r).unwrap();
     let (dz, n) = max_dz(&z_d(&o.out), &z_d(&r.out));
     assert!(n >= 300, "{n} common samples");
     assert!(dz <= tol, "rigid against flexible n = 4: {dz}");
@@ -283,7 +283,7 @@ fn a_tolerance_no_candidate_meets_is_reported_not_hidden() {
     // about 1e-2 m there); the run says so and still runs the finest candidate.
     let o = opts("unmet");
     let auto = r#"{"auto": {"position_tolerance": 1e-4, "horizon": 0.2}}"#;
-    let s = scene::run(
+    let s = rkdms::runner::run(
         &scene::Scene::Dynamic(dynamic(&pendulum(1.0, 0.2, auto))),
         &o,
     )
@@ -376,14 +376,14 @@ fn acceptance_stiff_pendulum_over_one_second_is_rigid() {
     let (tol, t) = (5e-3, 1.0);
     let o = opts("acc_stiff");
     let auto = format!(r#"{{"auto": {{"position_tolerance": {tol}, "horizon": {t}}}}}"#);
-    let s = scene::run(
+    let s = rkdms::runner::run(
         &scene::Scene::Dynamic(dynamic(&pendulum(1e4, t, &auto))),
         &o,
     )
     .unwrap();
     assert_eq!(s["fidelity"]["model"], "rigid");
     let r = opts("acc_stiff_n4");
-    scene::run(&scene::Scene::Dynamic(dynamic(&pendulum(1e4, t, ""))), &r).unwrap();
+    rkdms::runner::run(&scene::Scene::Dynamic(dynamic(&pendulum(1e4, t, ""))), &r).unwrap();
     let (dz, n) = max_dz(&z_d(&o.out), &z_d(&r.out));
     assert!(n >= 1000 && dz <= tol, "{dz} over {n} samples");
     for d in [&o.out, &r.out] {
@@ -400,7 +400,7 @@ fn acceptance_default_pendulum_flexible_choice_and_an_unmet_horizon() {
     let (tol, t) = (1e-2, 0.3);
     let o = opts("acc_default");
     let auto = format!(r#"{{"auto": {{"position_tolerance": {tol}, "horizon": {t}}}}}"#);
-    let s = scene::run(
+    let s = rkdms::runner::run(
         &scene::Scene::Dynamic(dynamic(&pendulum(1.0, t, &auto))),
         &o,
     )
@@ -415,12 +415,12 @@ fn acceptance_default_pendulum_flexible_choice_and_an_unmet_horizon() {
     })
     .unwrap();
     let r = opts("acc_default_n8");
-    scene::run(&scene::Scene::Dynamic(fine), &r).unwrap();
+    rkdms::runner::run(&scene::Scene::Dynamic(fine), &r).unwrap();
     let (dz, n) = max_dz(&z_d(&o.out), &z_d(&r.out));
     assert!(n >= 10 && dz <= tol, "{dz} over {n} samples");
     let o2 = opts("acc_2s");
     let auto = r#"{"auto": {"position_tolerance": 1e-2, "horizon": 2.0}}"#;
-    let s = scene::run(
+    let s = rkdms::runner::run(
         &scene::Scene::Dynamic(dynamic(&pendulum(1.0, 2.0, auto))),
         &o2,
     )

@@ -98,7 +98,7 @@ fn solve(name: &str, base: &Value, scale: f64) -> (usize, Vec<[f64; 3]>) {
         progress: false,
         resume: None,
     };
-    let summary = scene::run(&scene::Scene::Static(sc), &opts)
+    let summary = rkdms::runner::run(&scene::Scene::Static(sc), &opts)
         .unwrap_or_else(|e| panic!("{name} at load scale {scale:e}: {e}"));
     let _ = std::fs::remove_dir_all(&out);
     let levels = summary["levels"].as_array().unwrap();

@@ -73,7 +73,7 @@ fn unknown_keys_and_bad_values_are_named_with_their_line() {
 }
 
 fn run_text(text: &str, o: &RunOptions) -> rkdms::Result<serde_json::Value> {
-    scene::run(&scene::parse(text, "t.json")?, o)
+    rkdms::runner::run(&scene::parse(text, "t.json")?, o)
 }
 
 #[test]

@@ -890,7 +890,7 @@ pub fn run(scene: &DynamicScene, a: &AutoFidelity, opts: &RunOptions) -> Result<
         run_rigid(scene, model, opts)?
     } else {
         let s = level_scene(scene, level, choice.step)?;
-        super::run::run(&s, opts)?
+        super::run::run_fixed(&s, opts)?
     };
     let run_seconds = tr.elapsed().as_secs_f64();
     summary["model"] = choice.model.into();

@@ -6,9 +6,19 @@ use crate::error::Result;
 use crate::output::{CsvWriter, Pvd, SurfaceSampler, vtk::PointField};
 use crate::plot::{Chart, Scale, Series};
 use crate::scene::RunOptions;
-use crate::scene::dynamic::DynamicScene;
+use crate::scene::dynamic::{DynamicScene, Fidelity};
 use serde_json::json;
 use std::time::Instant;
+
+/// Runs a dynamic scene to `integrator.t_end` (or, under `"fidelity": {"auto": …}`, the model
+/// its tolerance picks), writing CSV, VTK and plots into `opts.out`; returns the JSON summary.
+pub fn run(scene: &DynamicScene, opts: &RunOptions) -> Result<serde_json::Value> {
+    if let Fidelity::Auto(a) = &scene.fidelity {
+        scene.validate()?;
+        return super::fidelity::run(scene, a, opts);
+    }
+    run_fixed(scene, opts)
+}
 
 /// CSV header of the time series (SI units); followed by `j<k>_fx, j<k>_fy, j<k>_fz` for every
 /// joint k: the force of the joint on its first body (of the ground, for a ground joint), N.
@@ -59,7 +69,8 @@ fn row(t: f64, o: &Outputs, sim: &Simulation) -> Vec<f64> {
     r
 }
 
-pub fn run(scene: &DynamicScene, opts: &RunOptions) -> Result<serde_json::Value> {
+/// Runs the scene's own bodies and step (fixed fidelity).
+pub fn run_fixed(scene: &DynamicScene, opts: &RunOptions) -> Result<serde_json::Value> {
     let t_build = Instant::now();
     let mut sim = Simulation::from_scene(scene, &opts.base)?;
     let build_s = t_build.elapsed().as_secs_f64();

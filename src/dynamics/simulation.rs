@@ -10,7 +10,6 @@ use crate::integrator::{
     StepStats,
 };
 use crate::quadrature::Rule;
-use crate::scene::RunOptions;
 use crate::scene::common::build_body;
 use crate::scene::dynamic::{DynamicScene, JointSpec, Param, PointSpec, RotationSpec, TargetSpec};
 use serde::{Deserialize, Serialize};
@@ -624,9 +623,4 @@ impl Simulation {
         self.last = s.last;
         Ok(())
     }
-}
-
-/// `rkdms run` for a dynamic scene.
-pub fn run_scene(scene: &DynamicScene, opts: &RunOptions) -> Result<serde_json::Value> {
-    super::run::run(scene, opts)
 }

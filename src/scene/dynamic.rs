@@ -7,7 +7,6 @@
 //! that maps three of its points onto a similar target triangle) and moves an anchor point of it
 //! to a position or onto an already placed point of an earlier body.
 
-use super::RunOptions;
 use super::common::{BasisSpec, ControlPoints, MapSpec, MaterialSpec, MeshSpec};
 use crate::error::{Error, Result};
 use crate::integrator::{Adaptive, NewtonOptions, Scheme};
@@ -31,8 +30,8 @@ pub struct DynamicScene {
     #[serde(default)]
     pub output: OutputSpec,
     /// How the model, mesh and step are chosen: `"fixed"` (default: the scene's own bodies and
-    /// step) or `{"auto": {...}}` (a stated position tolerance picks them, issue 16,
-    /// [`crate::dynamics::fidelity`]).
+    /// step) or `{"auto": {...}}` (a stated position tolerance picks them, issue 16; the
+    /// runner is `dynamics::fidelity`).
     #[serde(default, skip_serializing_if = "Fidelity::is_fixed")]
     pub fidelity: Fidelity,
 }
@@ -652,13 +651,4 @@ impl DynamicScene {
         }
         Ok(())
     }
-}
-
-/// Runs the scene to `integrator.t_end`, writing CSV, VTK and plots into `opts.out`.
-pub fn run(scene: &DynamicScene, opts: &RunOptions) -> Result<serde_json::Value> {
-    if let Fidelity::Auto(a) = &scene.fidelity {
-        scene.validate()?;
-        return crate::dynamics::fidelity::run(scene, a, opts);
-    }
-    crate::dynamics::simulation::run_scene(scene, opts)
 }

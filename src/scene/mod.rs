@@ -8,6 +8,10 @@
 //! * [`accuracy`]: the mesh sequence of a static scene with a probe tolerance (issue 16).
 //! * [`dynamic`]: dynamic scenes (`"analysis": "dynamic"`), generalized-α multibody shells.
 //!
+//! This module describes and validates; it runs nothing that lies above it. Static scenes are
+//! solved by [`statics::run`]; dynamic scenes by `dynamics::run`, and [`crate::runner`]
+//! dispatches either (so `dynamics` reads scenes and `scene` never imports `dynamics`).
+//!
 //! Parsing is strict: unknown keys are rejected and every error names the file, line, column
 //! and the key or value. Enumerations are externally tagged (`{"triangle": {"n": 4}}`) so that
 //! serde_json streams them and positions in errors stay exact.
@@ -90,14 +94,6 @@ pub struct RunOptions {
     pub progress: bool,
     /// Continue from a state saved by an earlier run (`state.json` in its output directory).
     pub resume: Option<PathBuf>,
-}
-
-/// Runs a scene and returns its JSON summary (what `rkdms run --json` prints).
-pub fn run(scene: &Scene, opts: &RunOptions) -> Result<serde_json::Value> {
-    match scene {
-        Scene::Static(s) => statics::run(s, opts),
-        Scene::Dynamic(s) => dynamic::run(s, opts),
-    }
 }
 
 #[cfg(test)]
