@@ -157,6 +157,9 @@ impl StaticSystem for IndefiniteFallback<'_> {
     fn load_vector(&mut self, u: &[f64], out: &mut [f64]) -> Result<()> {
         self.inner.load_vector(u, out)
     }
+    fn correction(&mut self, u: &[f64], du: &[f64]) -> Result<()> {
+        self.inner.correction(u, du)
+    }
     fn factor_tangent(&mut self, u: &[f64], lambda: f64) -> Result<()> {
         match self.inner.factor_tangent(u, lambda) {
             Ok(()) => {

@@ -107,7 +107,8 @@ impl std::fmt::Display for MembraneStrain {
 }
 
 /// Maximum number of moments.
-const NM: usize = 9;
+/// Slots per pair of functions in the interleaved moment storage (the most moments a variant has).
+pub const NM: usize = 9;
 
 /// Precomputed data of the assumed membrane strain for every element of a basis table.
 ///
@@ -564,9 +565,97 @@ impl AssumedMembrane {
         if super::jet_kernel::avx2() {
             // SAFETY: the CPU has AVX2 (checked). Same operations in the same order as the
             // baseline build (no FMA), so the same bits, 4-wide.
-            return unsafe { self.element_avx2(t, table, refs, mat, x, fe, ke, scratch) };
+            return unsafe { self.element_avx2(t, table, refs, mat, x, None, fe, ke, scratch) };
         }
-        self.element_impl(t, table, refs, mat, x, fe, ke, scratch)
+        self.element_impl(t, table, refs, mat, x, None, fe, ke, scratch)
+    }
+
+    /// The tangent of element `t` with the membrane state taken from the strain moments
+    /// `m_state` instead of those of `x` (the mixed-integration-point Newton of Magisano,
+    /// Leonetti & Garcea, CMAME 313 (2017): the stress that enters the geometric stiffness is
+    /// the linearised prediction of the last correction, not the strain of the new iterate,
+    /// whose quadratic part a large-rotation correction inflates). `x` still gives the
+    /// kinematics J = ∂m/∂x. Adds into `ke` only; returns the energy at `m_state`.
+    #[allow(clippy::too_many_arguments)]
+    pub fn element_tangent_at(
+        &self,
+        t: usize,
+        table: &BasisTable,
+        refs: &[RefPoint],
+        mat: &ShellMaterial,
+        x: &[[f64; 3]],
+        m_state: &[f64; NM],
+        ke: &mut [f64],
+        scratch: &mut Vec<f64>,
+    ) -> f64 {
+        #[cfg(target_arch = "x86_64")]
+        if super::jet_kernel::avx2() {
+            // SAFETY: as in `element`.
+            return unsafe {
+                self.element_avx2(
+                    t,
+                    table,
+                    refs,
+                    mat,
+                    x,
+                    Some(m_state),
+                    None,
+                    Some(ke),
+                    scratch,
+                )
+            };
+        }
+        self.element_impl(
+            t,
+            table,
+            refs,
+            mat,
+            x,
+            Some(m_state),
+            None,
+            Some(ke),
+            scratch,
+        )
+    }
+
+    /// Strain moments of element `t` at `x` and their linearisation along `dx`:
+    /// `(m(x), m(x) + ∂m/∂x · dx)` (m is quadratic in x, so the second is m(x + dx) without its
+    /// term quadratic in dx).
+    pub fn moments_and_linearisation(
+        &self,
+        t: usize,
+        table: &BasisTable,
+        x: &[[f64; 3]],
+        dx: &[[f64; 3]],
+    ) -> ([f64; NM], [f64; NM]) {
+        let nodes = &table.elem_nodes[t];
+        let n = nodes.len();
+        let mom = &self.mom[self.mom_off[t]..self.mom_off[t + 1]];
+        let xr = &self.xref[self.xref_off[t]..self.xref_off[t + 1]];
+        let o = x[nodes[0] as usize];
+        let d0 = dx[nodes[0] as usize];
+        let mut xt = vec![0.0; 3 * n];
+        let mut dt = vec![0.0; 3 * n];
+        for (a, &node) in nodes.iter().enumerate() {
+            for c in 0..3 {
+                xt[3 * a + c] = x[node as usize][c] - o[c];
+                dt[3 * a + c] = dx[node as usize][c] - d0[c];
+            }
+        }
+        let m = gram_moments(mom, n, &xt, xr);
+        let mut lin = m;
+        for (idx, (a, b)) in PackedPairs::new(n).enumerate() {
+            let mut g = 0.0;
+            for c in 0..3 {
+                g += xt[3 * a + c] * dt[3 * b + c] + dt[3 * a + c] * xt[3 * b + c];
+            }
+            let g = if a == b { 0.5 * g } else { g };
+            let mr = &mom[idx * NM..idx * NM + NM];
+            for r in 0..NM {
+                lin[r] += mr[r] * g;
+            }
+        }
+        (m, lin)
     }
 
     #[cfg(target_arch = "x86_64")]
@@ -579,11 +668,12 @@ impl AssumedMembrane {
         refs: &[RefPoint],
         mat: &ShellMaterial,
         x: &[[f64; 3]],
+        m_state: Option<&[f64; NM]>,
         fe: Option<&mut [f64]>,
         ke: Option<&mut [f64]>,
         scratch: &mut Vec<f64>,
     ) -> f64 {
-        self.element_impl(t, table, refs, mat, x, fe, ke, scratch)
+        self.element_impl(t, table, refs, mat, x, m_state, fe, ke, scratch)
     }
 
     #[inline(always)]
@@ -595,6 +685,7 @@ impl AssumedMembrane {
         refs: &[RefPoint],
         mat: &ShellMaterial,
         x: &[[f64; 3]],
+        m_state: Option<&[f64; NM]>,
         fe: Option<&mut [f64]>,
         ke: Option<&mut [f64]>,
         scratch: &mut Vec<f64>,
@@ -622,7 +713,10 @@ impl AssumedMembrane {
         // it: the force alone is (Σ_r μ_r M^r) x̃, cheaper than Jᵀ μ.
         let want_k = ke.is_some();
         let xr = &self.xref[self.xref_off[t]..self.xref_off[t + 1]];
-        let m = gram_moments(mom, n, xt, xr);
+        let m = match m_state {
+            Some(ms) => *ms,
+            None => gram_moments(mom, n, xt, xr),
+        };
         if want_k {
             moment_jacobian(mom, n, xt, jt);
         }

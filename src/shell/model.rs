@@ -4,7 +4,7 @@
 //! Unknowns are the current control points `x_a ∈ R³` (3 DOFs per node, DOF = 3a + i).
 //! The reference configuration `X_a` is fixed; forces are ∂W/∂x (internal force, no sign flip).
 
-use super::assumed::{AssumedMembrane, MembraneStrain};
+use super::assumed::{AssumedMembrane, MembraneStrain, NM};
 use super::jet_kernel::{PointForms, Want, mirror_upper_blocks, packed_plane_stress};
 use super::kinematics::RefPoint;
 use super::material::ShellMaterial;
@@ -328,6 +328,49 @@ impl ShellModel {
         asm: &mut Assembler,
         f: &mut [f64],
     ) -> Result<f64> {
+        self.tangent_impl(x, p, None, asm, f)
+    }
+
+    /// Strain moments of the assumed membrane per element at `x`, linearised along `dx`
+    /// (the membrane state of the mixed-integration-point Newton); None without an assumed
+    /// membrane strain.
+    pub fn linearised_membrane_state(
+        &self,
+        x: &[[f64; 3]],
+        dx: &[[f64; 3]],
+    ) -> Option<Vec<[f64; NM]>> {
+        use rayon::prelude::*;
+        let am = self.membrane.as_ref()?;
+        Some(
+            (0..self.table.num_elements())
+                .into_par_iter()
+                .map(|t| am.moments_and_linearisation(t, &self.table, x, dx).1)
+                .collect(),
+        )
+    }
+
+    /// As [`ShellModel::tangent_with_pressure`], with the assumed membrane's stress taken from
+    /// the per-element strain moments `m_state` (see [`AssumedMembrane::element_tangent_at`]);
+    /// `f` receives the bending part of the force only.
+    pub fn tangent_with_membrane_state(
+        &self,
+        x: &[[f64; 3]],
+        p: f64,
+        m_state: &[[f64; NM]],
+        asm: &mut Assembler,
+        f: &mut [f64],
+    ) -> Result<f64> {
+        self.tangent_impl(x, p, Some(m_state), asm, f)
+    }
+
+    fn tangent_impl(
+        &self,
+        x: &[[f64; 3]],
+        p: f64,
+        m_state: Option<&[[f64; NM]]>,
+        asm: &mut Assembler,
+        f: &mut [f64],
+    ) -> Result<f64> {
         let tab = &self.table;
         asm.zero();
         f.iter_mut().for_each(|v| *v = 0.0);
@@ -343,16 +386,28 @@ impl ShellModel {
                         self.add_pressure_stiffness(t, x, p, ke);
                     }
                     if let Some(am) = &self.membrane {
-                        w += am.element(
-                            t,
-                            tab,
-                            &self.refs,
-                            &self.material,
-                            x,
-                            Some(fe),
-                            Some(ke),
-                            &mut sc.am,
-                        );
+                        w += match m_state {
+                            Some(ms) => am.element_tangent_at(
+                                t,
+                                tab,
+                                &self.refs,
+                                &self.material,
+                                x,
+                                &ms[t],
+                                ke,
+                                &mut sc.am,
+                            ),
+                            None => am.element(
+                                t,
+                                tab,
+                                &self.refs,
+                                &self.material,
+                                x,
+                                Some(fe),
+                                Some(ke),
+                                &mut sc.am,
+                            ),
+                        };
                     }
                     w
                 });

@@ -6,6 +6,7 @@
 //! configuration-dependent ones per unit λ (follower pressure, large-rotation edge moments) with
 //! their load stiffness in the tangent.
 
+use super::assumed::{MembraneStrain, NM};
 use super::loads::LargeRotationEdgeMoment;
 use super::model::ShellModel;
 use crate::error::Result;
@@ -51,6 +52,9 @@ pub struct ShellStatic<'a> {
     solver: Option<SpdSolver>,
     x: Vec<[f64; 3]>,
     f: Vec<f64>,
+    /// Mixed-integration-point state: the iterate it was predicted for and the linearised
+    /// strain moments per element there ([`StaticSystem::correction`]).
+    mip: Option<(Vec<f64>, Vec<[f64; NM]>)>,
     pub times: StageTimes,
 }
 
@@ -72,6 +76,7 @@ impl<'a> ShellStatic<'a> {
             solver: None,
             x: model.x0.clone(),
             f: vec![0.0; n],
+            mip: None,
             times: StageTimes::default(),
         })
     }
@@ -149,8 +154,16 @@ impl StaticSystem for ShellStatic<'_> {
         self.set_positions(u);
         let mut f = std::mem::take(&mut self.f);
         let p = lambda * self.follower_pressure;
-        self.model
-            .tangent_with_pressure(&self.x, p, &mut self.asm, &mut f)?;
+        match self.mip.take() {
+            Some((u_next, ms)) if u_next.as_slice() == u => {
+                self.model
+                    .tangent_with_membrane_state(&self.x, p, &ms, &mut self.asm, &mut f)?;
+            }
+            _ => {
+                self.model
+                    .tangent_with_pressure(&self.x, p, &mut self.asm, &mut f)?;
+            }
+        }
         self.f = f;
         if let Some(em) = &self.edge_moment {
             let asm = &mut self.asm;
@@ -165,6 +178,26 @@ impl StaticSystem for ShellStatic<'_> {
         }
         self.times.factorization += t1.elapsed();
         self.times.factorizations += 1;
+        Ok(())
+    }
+    fn correction(&mut self, u: &[f64], du: &[f64]) -> Result<()> {
+        if self.model.membrane_strain() == MembraneStrain::Exact {
+            return Ok(());
+        }
+        let t0 = Instant::now();
+        let u_next: Vec<f64> = u.iter().zip(du).map(|(a, b)| a + b).collect();
+        let x0 = self.positions(u);
+        let x1 = self.positions(&u_next);
+        let dx: Vec<[f64; 3]> = x0
+            .iter()
+            .zip(&x1)
+            .map(|(a, b)| [b[0] - a[0], b[1] - a[1], b[2] - a[2]])
+            .collect();
+        self.mip = self
+            .model
+            .linearised_membrane_state(&x0, &dx)
+            .map(|ms| (u_next, ms));
+        self.times.assembly += t0.elapsed();
         Ok(())
     }
     fn solve(&mut self, b: &mut [f64]) -> Result<()> {

@@ -54,6 +54,12 @@ pub trait StaticSystem {
     fn factor_tangent(&mut self, u: &[f64], lambda: f64) -> Result<()>;
     /// Solve `K x = b` with the last factorization, in place.
     fn solve(&mut self, b: &mut [f64]) -> Result<()>;
+    /// Told by [`newton`] under [`NewtonParams::mixed_tangent`] that the next iterate is
+    /// `u + du` (formed as `u[i] + du[i]`): a model may then factor its tangent there with the
+    /// stress of the linearised prediction instead of that of the new strain. Default: nothing.
+    fn correction(&mut self, _u: &[f64], _du: &[f64]) -> Result<()> {
+        Ok(())
+    }
 }
 
 pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {

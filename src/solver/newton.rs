@@ -53,6 +53,13 @@ pub struct NewtonParams {
     /// settles, fail the test and cut the steps (3–8× the factorizations); at 8 and without the
     /// test, load stepping jumps over the two-bar truss's limit point.
     pub max_contraction: Option<f64>,
+    /// Mixed-integration-point Newton (Magisano, Leonetti & Garcea, CMAME 313 (2017)): after
+    /// each full correction the model is told the step ([`StaticSystem::correction`]) and may
+    /// form the next tangent with the stress of the linearised strain prediction. The residual,
+    /// the tests and the converged answer are those of plain Newton; only the iteration changes.
+    /// Used by the assumed membrane strains (their membrane stress); a no-op elsewhere.
+    /// Default off.
+    pub mixed_tangent: bool,
 }
 
 impl Default for NewtonParams {
@@ -66,6 +73,7 @@ impl Default for NewtonParams {
             line_search_max_backtracks: 10,
             divergence_factor: 1e3,
             max_contraction: Some(4.0),
+            mixed_tangent: false,
         }
     }
 }
@@ -431,6 +439,9 @@ fn iterate<S: StaticSystem + ?Sized>(
         let alpha = if params.line_search {
             line_search(system, u, lambda, &d, rn, params, &mut trial, &mut r_trial)?
         } else {
+            if params.mixed_tangent {
+                system.correction(u, &d).map_err(inadmissible)?;
+            }
             for i in 0..n {
                 trial[i] = u[i] + d[i];
             }
