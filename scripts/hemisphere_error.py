@@ -1,0 +1,104 @@
+#!/usr/bin/env python3
+"""Error map of the hemisphere with an 18 degree hole (docs/study/hemisphere_error.md).
+
+Each run is `rkdms run` on a copy of scenes/hemisphere_hole.json with a few keys changed
+(thickness, load scale, mesh, diagonal, basis options, geometry fit, load spreading); it prints one
+JSON line per run. Scenes and outputs go to /tmp/hemi_runs/. One thread (RAYON_NUM_THREADS=1).
+
+    python3 scripts/hemisphere_error.py RUN_JSON ...     # each arg a JSON dict of overrides
+    e.g. '{"n":16,"membrane":"regge1","quad":"proj1-deg2"}'
+
+Keys: n, diagonal, t (thickness), linear (bool: one step at load x 1e-6, values scaled back),
+membrane, quad, offset, cp (l2 | quasi_interpolant), spread (a: each point load becomes a uniform load on a 2a x a patch
+ at the equator, parametric = arc length units; 0 = point load), steps (max increment).
+"""
+import json, math, os, subprocess, sys, time
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+EXE = os.path.join(ROOT, "target", "release", "rkdms")
+TMP = "/tmp/hemi_runs"
+R, T0 = 10.0, 0.04
+Q = math.pi / 2 * R  # parametric position of the equator and of the x = 0 plane
+
+
+def scene(o):
+    s = json.load(open(os.path.join(ROOT, "scenes", "hemisphere_hole.json")))
+    n = o.get("n", 16)
+    s["mesh"]["rectangle"].update(nx=n, ny=n, diagonal=o.get("diagonal", "slash"))
+    t = o.get("t", T0)
+    s["material"]["thickness"] = t
+    scale = (t / T0) ** 3 * (1e-6 if o.get("linear") else 1.0)
+    b = {"membrane_strain": o.get("membrane", "regge1"), "quadrature": o.get("quad", "proj1-deg2")}
+    if "offset" in o:
+        b["knot_offset"] = o["offset"]
+    s["basis"] = b
+    # The paper command fits the hole hemisphere with the quasi-interpolant; scenes default to l2.
+    s["control_points"] = o.get("cp", "quasi_interpolant")
+    a = o.get("spread", 0.0)
+    loads = []
+    for l in s["loads"]:
+        p, f = l["point"]["point"], [scale * c for c in l["point"]["force"]]
+        if a == 0.0:
+            loads.append({"point": {"point": p, "force": f}})
+            continue
+        # A uniform load on the patch [Q - a, Q] x [0, a] (A) or x [Q - a, Q] (B), the quarter's
+        # share of a 2a x a patch centred on the load point at the equator: a (k+1)^2 grid of
+        # point forces with trapezoid weights (the half weights on the symmetry edge and on the
+        # equator are the quarter model's share).
+        k = 8
+        eta = [p[1] + a * j / k for j in range(k + 1)] if p[1] == 0.0 else [p[1] - a * j / k for j in range(k + 1)]
+        xi = [p[0] - a * i / k for i in range(k + 1)]
+        w = [0.5 if i in (0, k) else 1.0 for i in range(k + 1)]
+        sw = sum(w) ** 2
+        for wi, x in zip(w, xi):
+            for wj, y in zip(w, eta):
+                loads.append({"point": {"point": [x, y], "force": [c * wi * wj / sw for c in f]}})
+    s["loads"] = loads
+    mi = o.get("steps", 0.2)
+    s["steps"] = (
+        {"load_stepping": {"lambda_end": 1.0, "initial_increment": 1.0, "max_increment": 1.0}}
+        if o.get("linear")
+        else {"load_stepping": {"lambda_end": 1.0, "initial_increment": min(0.1, mi), "max_increment": mi}}
+    )
+    d = 1 / math.sqrt(2)
+    s["probes"] = [
+        {"name": "A", "point": [Q, 0.0], "direction": [1, 0, 0]},
+        {"name": "B", "point": [Q, Q], "direction": [0, -1, 0]},
+        # away from the loads: hole edge on both planes and the equator between A and B
+        {"name": "C", "point": [math.pi, 0.0], "direction": [1, 0, 0]},
+        {"name": "D", "point": [math.pi, Q], "direction": [0, -1, 0]},
+        {"name": "E", "point": [Q, Q / 2], "direction": [d, d, 0]},
+    ]
+    s["output"] = {"vtk": False, "csv": False}
+    return s, scale
+
+
+def run(o):
+    os.makedirs(TMP, exist_ok=True)
+    tag = "_".join(f"{k}{v}" for k, v in sorted(o.items())).replace("/", "")
+    s, scale = scene(o)
+    path = os.path.join(TMP, tag + ".json")
+    json.dump(s, open(path, "w"))
+    env = dict(os.environ, RAYON_NUM_THREADS="1")
+    t0 = time.time()
+    p = subprocess.run([EXE, "run", path, "--json", "--quiet", "--out", path[:-5]],
+                       capture_output=True, text=True, env=env)
+    wall = time.time() - t0
+    out = dict(o, wall=round(wall, 2))
+    if p.returncode != 0:
+        out["error"] = p.stderr.strip().splitlines()[-1:] if p.stderr else "failed"
+        return out
+    d = json.loads(p.stdout)
+    last = d["levels"][-1]
+    out["dofs"] = d["dofs"]
+    out["lambda"] = last["lambda"]
+    # values scaled back to the P = 400, t = 0.04 load so that the rows compare
+    for q in last["probes"]:
+        out["u" + q["name"]] = q["along"] / scale
+    out["factorizations"] = sum(l.get("iterations", 0) for l in d["levels"])
+    return out
+
+
+if __name__ == "__main__":
+    for a in sys.argv[1:]:
+        print(json.dumps(run(json.loads(a))), flush=True)
