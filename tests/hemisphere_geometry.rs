@@ -80,40 +80,47 @@ fn geometric_error(n: usize, geometry: Geometry) -> (f64, f64, f64) {
             let s21 = (a11 * b12 - a12 * b11) / det;
             let s22 = (a11 * b22 - a12 * b12) / det;
             let inv = 1.0 / RADIUS;
-            let defect = RADIUS
-                * ((s11 + inv).powi(2) + s12 * s12 + s21 * s21 + (s22 + inv).powi(2)).sqrt();
+            let defect =
+                RADIUS * ((s11 + inv).powi(2) + s12 * s12 + s21 * s21 + (s22 + inv).powi(2)).sqrt();
             umb = umb.max(defect);
         }
     }
     (worst, (sum2 / count as f64).sqrt(), umb)
 }
 
-/// Area-weighted RMS of the umbilic defect R·‖a⁻¹b + I/R‖ at the model's own quadrature points,
-/// i.e. of the reference curvature the bending term uses (projected Hessians for `proj1-deg2`).
-fn model_curvature_defect(n: usize, rule: &str) -> f64 {
+/// Shape operators a⁻¹b and area weights at the model's own quadrature points, i.e. the
+/// reference curvature the bending term uses (projected Hessians for `proj1-deg2`).
+fn model_shape_operators(n: usize, rule: &str, g: Geometry) -> Vec<(nalgebra::Matrix2<f64>, f64)> {
     let mut cfg = case_configs(Some(rule.parse().unwrap())).pop().unwrap();
     cfg.membrane = rkdms::shell::assumed::MembraneStrain::Regge1;
     let map = SphereRect::hemisphere_quarter(RADIUS);
     let (x0, y0, lx, ly) = map.domain();
     let mesh = rectangle(n, n, x0, y0, lx, ly, Diagonal::Slash).unwrap();
     let mat = ShellMaterial::new(E, NU, THICKNESS).unwrap();
-    let body = Body::new(&cfg, mesh, &map as &dyn SurfaceMap, Geometry::Qi, mat).unwrap();
+    let body = Body::new(&cfg, mesh, &map as &dyn SurfaceMap, g, mat).unwrap();
     let tab = &body.model.table;
-    let (mut s, mut w) = (0.0, 0.0);
-    for q in 0..tab.num_points() {
-        let fr = tab.functions_at(q);
-        let x: Vec<[f64; 3]> = tab.node[fr.clone()]
-            .iter()
-            .map(|&a| body.model.x0[a as usize])
-            .collect();
-        let rp = RefPoint::new(&tab.grad[fr.clone()], &tab.hess[fr], &x).unwrap();
-        let sh = rp.metric().try_inverse().unwrap() * rp.curvature();
-        let d = RADIUS * (sh + nalgebra::Matrix2::identity() / RADIUS).norm();
-        let da = tab.qp_w[q] * rp.da();
-        s += da * d * d;
+    (0..tab.num_points())
+        .map(|q| {
+            let fr = tab.functions_at(q);
+            let x: Vec<[f64; 3]> = tab.node[fr.clone()]
+                .iter()
+                .map(|&a| body.model.x0[a as usize])
+                .collect();
+            let rp = RefPoint::new(&tab.grad[fr.clone()], &tab.hess[fr], &x).unwrap();
+            let sh = rp.metric().try_inverse().unwrap() * rp.curvature();
+            (sh, tab.qp_w[q] * rp.da())
+        })
+        .collect()
+}
+
+/// Area-weighted RMS of R·‖S − T‖ over paired points.
+fn rms_distance(s: &[(nalgebra::Matrix2<f64>, f64)], t: &[nalgebra::Matrix2<f64>]) -> f64 {
+    let (mut a, mut w) = (0.0, 0.0);
+    for ((x, da), y) in s.iter().zip(t) {
+        a += da * (RADIUS * (x - y).norm()).powi(2);
         w += da;
     }
-    (s / w).sqrt()
+    (a / w).sqrt()
 }
 
 /// The fitted sphere is within 1e-4 R in radius on 16×16×2, and both errors fall with
@@ -134,16 +141,29 @@ fn fitted_hemisphere_is_close_to_the_sphere_and_converges() {
             }
             if g == Geometry::Qi {
                 if let Some(p) = prev {
-                    assert!(e.0 < p.0 / 6.0 && e.2 < p.2 / 1.5, "{name} {n}: {e:?} vs {p:?}");
+                    assert!(
+                        e.0 < p.0 / 6.0 && e.2 < p.2 / 1.5,
+                        "{name} {n}: {e:?} vs {p:?}"
+                    );
                 }
                 prev = Some(e);
             }
         }
         for rule in ["cells-centroid", "proj1-deg2"] {
-            println!(
-                "{n}x{n}x2 qi, {rule}: RMS of R |a^-1 b + I/R| at the model's points = {:.3e}",
-                model_curvature_defect(n, rule)
+            let qi = model_shape_operators(n, rule, Geometry::Qi);
+            let l2 = model_shape_operators(n, rule, Geometry::L2);
+            let exact = vec![-nalgebra::Matrix2::identity() / RADIUS; qi.len()];
+            let l2s: Vec<_> = l2.iter().map(|p| p.0).collect();
+            let (dq, dl, dd) = (
+                rms_distance(&qi, &exact),
+                rms_distance(&l2, &exact),
+                rms_distance(&qi, &l2s),
             );
+            println!(
+                "{n}x{n}x2 {rule}: RMS over the model's points of R |a^-1 b + I/R|: qi {dq:.3e}, l2 {dl:.3e}; of R |S_qi - S_l2| {dd:.3e}"
+            );
+            // The curvature error falls with the mesh (first order).
+            assert!(dq < 0.15 * 8.0 / n as f64, "{rule} {n}: {dq:e}");
         }
     }
 }
