@@ -8,7 +8,8 @@ JSON line per run. Scenes and outputs go to /tmp/hemi_runs/. One thread (RAYON_N
     python3 scripts/hemisphere_error.py RUN_JSON ...     # each arg a JSON dict of overrides
     e.g. '{"n":16,"membrane":"regge1","quad":"proj1-deg2"}'
 
-Keys: n, diagonal, t (thickness), linear (bool: one step at load x 1e-6, values scaled back),
+Keys: n, diagonal, t (thickness; the load is scaled by (t/0.04)^3), linear (bool: one step at
+load x 1e-6, values scaled back by 1e6),
 membrane, quad, offset, cp (l2 | quasi_interpolant), spread (a: each point load becomes a uniform load on a 2a x a patch
  at the equator, parametric = arc length units; 0 = point load), steps (max increment).
 """
@@ -92,13 +93,55 @@ def run(o):
     last = d["levels"][-1]
     out["dofs"] = d["dofs"]
     out["lambda"] = last["lambda"]
-    # values scaled back to the P = 400, t = 0.04 load so that the rows compare
+    # Nonlinear: the displacements themselves (the load is P = 400 (t/0.04)^3, so the
+    # bending-dominated response stays comparable across t). Linear: scaled back by 1e6 only.
+    back = 1e-6 if o.get("linear") else 1.0
     for q in last["probes"]:
-        out["u" + q["name"]] = q["along"] / scale
+        out["u" + q["name"]] = q["along"] / back
     out["factorizations"] = sum(l.get("iterations", 0) for l in d["levels"])
     return out
 
 
+def key(d):
+    return (d.get("code", "ours"), d.get("n"), d.get("t", T0), bool(d.get("linear")),
+            d.get("membrane", "regge1"), d.get("quad", "proj1-deg2"), d.get("diagonal", "slash"),
+            d.get("offset", 0.4), d.get("spread", 0.0), d.get("cp", "quasi_interpolant"))
+
+
+def table(rows):
+    """Markdown tables of the thickness sweep: error of 16x16x2 against the fine mesh at each t."""
+    got = {key(d): d for d in rows if "uA" in d}
+
+    def find(code, n, t, lin, m="regge1", q="proj1-deg2"):
+        return got.get((code, n, t, lin, m, q, "slash", 0.4, 0.0, "quasi_interpolant"))
+
+    def err(d, r):
+        return f"{100 * (d['uA'] / r['uA'] - 1):+.2f} / {100 * (d['uB'] / r['uB'] - 1):+.2f} %" if d and r else "—"
+
+    variants = [("exact", "cells-centroid"), ("l2-p1", "proj1-deg2"), ("regge1", "cells-centroid"),
+                ("regge1", "proj1-deg2")]
+    for lin, nref in [(True, 64), (False, 48)]:
+        print(f"| R/t | t | ours {nref}x{nref}x2 uA / uB | " + " | ".join(f"{m} + {q}" for m, q in variants)
+              + " | Kratos Q4 16x16 (vs its 64x64) |" if lin else
+              f"| R/t | t | ours {nref}x{nref}x2 uA / uB | " + " | ".join(f"{m} + {q}" for m, q in variants)
+              + " | Kratos Q4 16x16 (vs our 48x48x2) |")
+        print("|---" * (4 + len(variants)) + "|")
+        for t in [0.4, 0.2, 0.1, 0.04, 0.02, 0.01, 0.004]:
+            r = find("ours", nref, t, lin)
+            if not r:
+                continue
+            cells = [err(find("ours", 16, t, lin, m, q), r) for m, q in variants]
+            k16 = find("kratos-q4", 16, t, lin, "regge1", "proj1-deg2")
+            kref = find("kratos-q4", 64, t, lin, "regge1", "proj1-deg2") if lin else r
+            print(f"| {R / t:.0f} | {t} | {r['uA']:.4f} / {r['uB']:.4f} | " + " | ".join(cells)
+                  + f" | {err(k16, kref)} |")
+        print()
+
+
 if __name__ == "__main__":
-    for a in sys.argv[1:]:
-        print(json.dumps(run(json.loads(a))), flush=True)
+    if sys.argv[1:2] == ["--table"]:
+        # python3 scripts/hemisphere_error.py --table scripts/hemisphere_error_runs.jsonl
+        table([json.loads(l) for f in sys.argv[2:] for l in open(f) if l.startswith("{")])
+    else:
+        for a in sys.argv[1:]:
+            print(json.dumps(run(json.loads(a))), flush=True)

@@ -54,8 +54,8 @@ fn geometric_error(n: usize, geometry: Geometry) -> (f64, f64, f64) {
                     r[k] += bp.value[i] * xa[k];
                     d[0][k] += bp.grad[i][0] * xa[k];
                     d[1][k] += bp.grad[i][1] * xa[k];
-                    for j in 0..3 {
-                        h[j][k] += bp.hess[i][j] * xa[k];
+                    for (hj, bj) in h.iter_mut().zip(bp.hess[i]) {
+                        hj[k] += bj * xa[k];
                     }
                 }
             }
