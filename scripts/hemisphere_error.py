@@ -120,10 +120,11 @@ def table(rows):
 
     variants = [("exact", "cells-centroid"), ("l2-p1", "proj1-deg2"), ("regge1", "cells-centroid"),
                 ("regge1", "proj1-deg2")]
+    # The last variant's column also gives 32x32x2 in brackets.
     for lin, nref in [(True, 64), (False, 48)]:
-        print(f"| R/t | t | ours {nref}x{nref}x2 uA / uB | " + " | ".join(f"{m} + {q}" for m, q in variants)
+        print(f"| R/t | t | ours {nref}x{nref}x2 uA / uB | " + " | ".join(f"16x16x2 {m} + {q}" for m, q in variants)
               + " | Kratos Q4 16x16 (vs its 64x64) |" if lin else
-              f"| R/t | t | ours {nref}x{nref}x2 uA / uB | " + " | ".join(f"{m} + {q}" for m, q in variants)
+              f"| R/t | t | ours {nref}x{nref}x2 uA / uB | " + " | ".join(f"16x16x2 {m} + {q}" for m, q in variants)
               + " | Kratos Q4 16x16 (vs our 48x48x2) |")
         print("|---" * (4 + len(variants)) + "|")
         for t in [0.4, 0.2, 0.1, 0.04, 0.02, 0.01, 0.004]:
@@ -131,6 +132,9 @@ def table(rows):
             if not r:
                 continue
             cells = [err(find("ours", 16, t, lin, m, q), r) for m, q in variants]
+            c32 = find("ours", 32, t, lin)
+            if c32:
+                cells[-1] += f" ({err(c32, r)})"
             k16 = find("kratos-q4", 16, t, lin, "regge1", "proj1-deg2")
             kref = find("kratos-q4", 64, t, lin, "regge1", "proj1-deg2") if lin else r
             print(f"| {R / t:.0f} | {t} | {r['uA']:.4f} / {r['uB']:.4f} | " + " | ".join(cells)
