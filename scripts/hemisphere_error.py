@@ -43,9 +43,8 @@ def scene(o):
             loads.append({"point": {"point": p, "force": f}})
             continue
         # A uniform load on the patch [Q - a, Q] x [0, a] (A) or x [Q - a, Q] (B), the quarter's
-        # share of a 2a x a patch centred on the load point at the equator: a (k+1)^2 grid of
-        # point forces with trapezoid weights (the half weights on the symmetry edge and on the
-        # equator are the quarter model's share).
+        # share of a 2a x a patch centred on the load point at the equator, as a (k+1)^2 grid of
+        # point forces with trapezoid weights (the total stays f).
         k = 8
         eta = [p[1] + a * j / k for j in range(k + 1)] if p[1] == 0.0 else [p[1] - a * j / k for j in range(k + 1)]
         xi = [p[0] - a * i / k for i in range(k + 1)]
