@@ -682,6 +682,10 @@ impl Corrector for ArcCorrector {
             None => self.direction,
         };
         let dl = orientation * size / scale;
+        if params.mixed_tangent {
+            let d: Vec<f64> = df.iter().map(|x| dl * x).collect();
+            system.correction(u0, &d).map_err(inadmissible)?;
+        }
         for i in 0..n {
             u[i] = u0[i] + dl * df[i];
         }
@@ -747,6 +751,10 @@ impl Corrector for ArcCorrector {
             }
             let scale = (dot(u, u) + ff * *lambda * *lambda).sqrt();
             monitor.correction(report, cn2.sqrt(), scale)?;
+            if params.mixed_tangent {
+                let d: Vec<f64> = (0..n).map(|i| dr[i] + dl * df[i]).collect();
+                system.correction(u, &d).map_err(inadmissible)?;
+            }
             let mut dn2 = 0.0;
             for i in 0..n {
                 let d = dr[i] + dl * df[i];
