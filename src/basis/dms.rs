@@ -9,7 +9,7 @@
 //! represent a given function.
 
 use super::knots::{BETAS, KnotNet, KnotParams, knot_set};
-use super::simplex::QuadraticPlan;
+use super::simplex::{CellLeaves, CellShape, QuadraticPlan};
 use super::{Basis, BasisPoint, Jet};
 use crate::error::Result;
 use crate::geom::{Vec2, d};
@@ -141,6 +141,32 @@ impl Dms {
     }
 }
 
+impl Dms {
+    /// Adds function `fu`'s jet `j` at a point to `out` (merging by node), as [`Basis::eval`].
+    #[inline]
+    fn accumulate(fu: &DmsFunction, j: &super::simplex::Jet2, out: &mut BasisPoint) {
+        if j.value == 0.0 && j.grad == Vec2::zeros() && j.hess.norm() == 0.0 {
+            return;
+        }
+        let s = fu.scale;
+        let h = j.hess3();
+        let val = s * j.value;
+        let g = [s * j.grad.x, s * j.grad.y];
+        let hh = [s * h[0], s * h[1], s * h[2]];
+        match out.nodes.iter().position(|&n| n == fu.node) {
+            Some(k) => {
+                out.value[k] += val;
+                out.grad[k][0] += g[0];
+                out.grad[k][1] += g[1];
+                for c in 0..3 {
+                    out.hess[k][c] += hh[c];
+                }
+            }
+            None => out.push(fu.node, val, g, hh),
+        }
+    }
+}
+
 impl Basis for Dms {
     fn name(&self) -> &'static str {
         "dms"
@@ -158,24 +184,55 @@ impl Basis for Dms {
                 continue;
             }
             let j = fu.plan.eval_dir(p, &r);
-            if j.value == 0.0 && j.grad == Vec2::zeros() && j.hess.norm() == 0.0 {
-                continue;
-            }
-            let s = fu.scale;
-            let h = j.hess3();
-            let val = s * j.value;
-            let g = [s * j.grad.x, s * j.grad.y];
-            let hh = [s * h[0], s * h[1], s * h[2]];
-            match out.nodes.iter().position(|&n| n == fu.node) {
-                Some(k) => {
-                    out.value[k] += val;
-                    out.grad[k][0] += g[0];
-                    out.grad[k][1] += g[1];
-                    for c in 0..3 {
-                        out.hess[k][c] += hh[c];
-                    }
+            Self::accumulate(fu, &j, out);
+        }
+        Ok(())
+    }
+
+    /// On cell rules the leaf indicators of every candidate function are classified once per
+    /// knot cell ([`QuadraticPlan::classify_cell`]); functions zero on the cell are dropped and
+    /// only uncertain leaves are tested at the points. Same jets, same order of the sums.
+    fn eval_points(
+        &self,
+        t: usize,
+        rule: &crate::quadrature::Rule,
+        segments: &[[Vec2; 2]],
+        qps: &mut Vec<crate::quadrature::QuadPoint>,
+        bp: &mut BasisPoint,
+        f: &mut super::PointVisitor,
+    ) -> Result<()> {
+        let crate::quadrature::Rule::Cells { degree } = *rule else {
+            return super::eval_points_pointwise(self, t, rule, segments, qps, bp, f);
+        };
+        if t >= self.mesh.num_triangles() {
+            return super::check_eval_args(&self.mesh, t, &Vec2::zeros());
+        }
+        let tri = self.mesh.triangle_points(t);
+        let mut cells = Vec::new();
+        crate::quadrature::cell_points(degree, &tri, segments, qps, &mut cells)?;
+        let lmin = crate::quadrature::min_barycentric(degree)?;
+        let mut active: Vec<(u32, CellLeaves)> = Vec::new();
+        for cell in &cells {
+            let shape = CellShape::new(&cell.vertices, &cell.fans, lmin);
+            active.clear();
+            for &fi in &self.cand[t] {
+                if let Some(st) = self.funcs[fi as usize].plan.classify_cell(&shape) {
+                    active.push((fi, st));
                 }
-                None => out.push(fu.node, val, g, hh),
+            }
+            for q in &qps[cell.points.clone()] {
+                super::check_eval_args(&self.mesh, t, &q.p)?;
+                bp.clear();
+                let r = self.inward_direction(t, &q.p);
+                for (fi, st) in &active {
+                    let fu = &self.funcs[*fi as usize];
+                    if !fu.plan.may_contain(&q.p) {
+                        continue;
+                    }
+                    let j = fu.plan.eval_dir_cell(&q.p, &r, st);
+                    Self::accumulate(fu, &j, bp);
+                }
+                f(q, bp)?;
             }
         }
         Ok(())

@@ -122,6 +122,15 @@ pub fn knot_set(c: &[[Vec2; 3]; 3], beta: &[usize; 3]) -> [Vec2; 5] {
 /// through the other two, divided by their spacing.
 pub fn general_position(knots: &[Vec2]) -> f64 {
     let n = knots.len();
+    // Pair spacings once (knot sets have 5 knots; longer lists take the plain path).
+    let mut spacing = [[0.0f64; 5]; 5];
+    if n <= 5 {
+        for b in 0..n {
+            for c in b + 1..n {
+                spacing[b][c] = (knots[c] - knots[b]).norm();
+            }
+        }
+    }
     let mut gp = f64::INFINITY;
     for a in 0..n {
         for b in 0..n {
@@ -132,7 +141,11 @@ pub fn general_position(knots: &[Vec2]) -> f64 {
                 if c == a {
                     continue;
                 }
-                let base = (knots[c] - knots[b]).norm();
+                let base = if n <= 5 {
+                    spacing[b][c]
+                } else {
+                    (knots[c] - knots[b]).norm()
+                };
                 if base == 0.0 {
                     return 0.0;
                 }
@@ -268,18 +281,46 @@ fn cloud_at(v: Vec2, delta: f64, ratio: f64, a1: f64, a2: f64) -> [Vec2; 3] {
 /// Search objective at vertex `v` (larger is better): minus the sum over the knot sets of the
 /// triangles around `v` of 1/gp². Unlike the plain minimum it responds to every set the vertex
 /// takes part in, so the search still makes progress where the worst set is fixed by a neighbour.
-fn local_score(mesh: &Mesh, clouds: &[[Vec2; 3]], v: usize) -> f64 {
+///
+/// `fixed` caches the terms of the knot sets that hold none of the extra knots of `v` (β is 0 at
+/// `v`'s corner, so the set sees only the vertex itself): they don't change while the search
+/// moves `v`'s knots. `fill` recomputes them; otherwise they are read back. The terms are
+/// subtracted in the same order either way, so the score is bitwise that of the plain sum.
+fn local_score(
+    mesh: &Mesh,
+    clouds: &[[Vec2; 3]],
+    v: usize,
+    fixed: &mut Vec<f64>,
+    fill: bool,
+) -> f64 {
+    if fill {
+        fixed.clear();
+    }
+    let mut k = 0;
     let mut s = 0.0;
     for &t in mesh.vertex_triangles(v) {
         let tri = mesh.triangles[t as usize];
+        let corner = tri.iter().position(|&w| w as usize == v);
         let c = [
             clouds[tri[0] as usize],
             clouds[tri[1] as usize],
             clouds[tri[2] as usize],
         ];
         for beta in &BETAS {
-            let g = general_position(&knot_set(&c, beta));
-            s -= 1.0 / (g * g).max(1e-300);
+            let constant = corner.is_some_and(|i| beta[i] == 0);
+            let term = if constant && !fill && k < fixed.len() {
+                fixed[k]
+            } else {
+                let g = general_position(&knot_set(&c, beta));
+                1.0 / (g * g).max(1e-300)
+            };
+            if constant {
+                if fill {
+                    fixed.push(term);
+                }
+                k += 1;
+            }
+            s -= term;
         }
     }
     s
@@ -316,10 +357,11 @@ impl KnotNet {
 
         if p.search {
             // Two sweeps of a local search over direction pairs, vertex by vertex.
+            let mut fixed = Vec::new();
             for _sweep in 0..3 {
                 for v in 0..nv {
                     let f = &frames[v];
-                    let before = local_score(mesh, &clouds, v);
+                    let before = local_score(mesh, &clouds, v, &mut fixed, true);
                     let mut best = (before, clouds[v]);
                     let candidates: Vec<(f64, f64)> = match f.cone {
                         Some((s, w)) => {
@@ -346,7 +388,7 @@ impl KnotNet {
                     };
                     for (a1, a2) in candidates {
                         clouds[v] = cloud_at(mesh.vertices[v], f.delta, p.second_ratio, a1, a2);
-                        let g = local_score(mesh, &clouds, v);
+                        let g = local_score(mesh, &clouds, v, &mut fixed, false);
                         if g > best.0 {
                             best = (g, clouds[v]);
                         }
@@ -413,5 +455,83 @@ impl KnotNet {
             }
         }
         Ok(gp_min)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mesh::generate::{Diagonal, perturb_interior, rectangle};
+
+    /// The plain sum of [`local_score`] (every term recomputed).
+    fn plain_score(mesh: &Mesh, clouds: &[[Vec2; 3]], v: usize) -> f64 {
+        let mut s = 0.0;
+        for &t in mesh.vertex_triangles(v) {
+            let tri = mesh.triangles[t as usize];
+            let c = tri.map(|w| clouds[w as usize]);
+            for beta in &BETAS {
+                let g = general_position(&knot_set(&c, beta));
+                s -= 1.0 / (g * g).max(1e-300);
+            }
+        }
+        s
+    }
+
+    /// The cached terms give the plain score bit for bit while a vertex's knots move.
+    #[test]
+    fn cached_score_is_the_plain_sum() {
+        let m = rectangle(5, 4, 0.0, 0.0, 1.0, 0.8, Diagonal::Alternating).unwrap();
+        let m = perturb_interior(&m, 0.15, 3).unwrap();
+        let p = KnotParams::default();
+        let net = KnotNet::build(&m, &p).unwrap();
+        let mut clouds = net.clouds.clone();
+        let mut fixed = Vec::new();
+        for v in 0..m.num_vertices() {
+            let before = local_score(&m, &clouds, v, &mut fixed, true);
+            assert_eq!(before.to_bits(), plain_score(&m, &clouds, v).to_bits());
+            let keep = clouds[v];
+            for k in 0..5 {
+                let a = 0.3 * k as f64;
+                clouds[v] = cloud_at(m.vertices[v], net.delta[v], p.second_ratio, a, a + 1.4);
+                let g = local_score(&m, &clouds, v, &mut fixed, false);
+                assert_eq!(g.to_bits(), plain_score(&m, &clouds, v).to_bits());
+            }
+            clouds[v] = keep;
+        }
+    }
+
+    /// Pair spacings computed once give the margin of the triple loop bit for bit.
+    #[test]
+    fn general_position_of_five_and_more_knots() {
+        let k: Vec<Vec2> = (0..6)
+            .map(|i| {
+                let a = 1.1 * i as f64;
+                Vec2::new(a.cos() + 0.1 * i as f64, a.sin())
+            })
+            .collect();
+        let plain = |k: &[Vec2]| {
+            let mut gp = f64::INFINITY;
+            for a in 0..k.len() {
+                for b in 0..k.len() {
+                    for c in b + 1..k.len() {
+                        if a == b || a == c {
+                            continue;
+                        }
+                        let base = (k[c] - k[b]).norm();
+                        gp = gp.min(d(&k[b], &k[c], &k[a]).abs() / base / base);
+                    }
+                }
+            }
+            gp
+        };
+        for n in 3..=6 {
+            assert_eq!(
+                general_position(&k[..n]).to_bits(),
+                plain(&k[..n]).to_bits()
+            );
+        }
+        let mut dup = k[..5].to_vec();
+        dup[3] = dup[1];
+        assert_eq!(general_position(&dup), 0.0);
     }
 }

@@ -116,11 +116,53 @@ pub trait Basis: Sync + Send {
         let _ = t;
         Vec::new()
     }
+    /// Evaluates the functions at the points of `rule` on triangle `t` (cut by `segments`, the
+    /// [`Basis::break_segments`] of `t` for cell rules), the points of
+    /// [`crate::quadrature::points`] in their order written to `qps`, and calls `f` with each
+    /// point and the functions there. Bases whose pieces are constant on knot cells resolve them
+    /// once per cell; the values are those of [`Basis::eval`] bit for bit.
+    fn eval_points(
+        &self,
+        t: usize,
+        rule: &crate::quadrature::Rule,
+        segments: &[[Vec2; 2]],
+        qps: &mut Vec<crate::quadrature::QuadPoint>,
+        bp: &mut BasisPoint,
+        f: &mut PointVisitor,
+    ) -> Result<()> {
+        eval_points_pointwise(self, t, rule, segments, qps, bp, f)
+    }
     /// False for bases that cannot be evaluated on mesh edges (RKDMS: singular moment matrix);
     /// boundary conditions are then imposed slightly inside the boundary elements.
     fn evaluable_on_edges(&self) -> bool {
         true
     }
+}
+
+/// What [`Basis::eval_points`] calls at each point: the point and the functions nonzero there.
+pub type PointVisitor<'a> =
+    dyn FnMut(&crate::quadrature::QuadPoint, &BasisPoint) -> Result<()> + 'a;
+
+/// [`Basis::eval_points`] by [`Basis::eval`] at every point.
+pub fn eval_points_pointwise<B: Basis + ?Sized>(
+    basis: &B,
+    t: usize,
+    rule: &crate::quadrature::Rule,
+    segments: &[[Vec2; 2]],
+    qps: &mut Vec<crate::quadrature::QuadPoint>,
+    bp: &mut BasisPoint,
+    f: &mut PointVisitor,
+) -> Result<()> {
+    if t >= basis.mesh().num_triangles() {
+        return check_eval_args(basis.mesh(), t, &Vec2::zeros());
+    }
+    let tri = basis.mesh().triangle_points(t);
+    crate::quadrature::points(rule, &tri, segments, qps)?;
+    for q in qps.iter() {
+        basis.eval(t, &q.p, bp)?;
+        f(q, bp)?;
+    }
+    Ok(())
 }
 
 /// Value, gradient and Hessian of the field with coefficients `c` (one per node) at `p`.

@@ -227,6 +227,124 @@ impl Leaf {
     }
 }
 
+/// A leaf indicator that is 0 on a whole cell ([`QuadraticPlan::classify_cell`]).
+pub const LEAF_ZERO: u8 = 0;
+/// A leaf indicator that is `1/|d|` on a whole cell.
+pub const LEAF_ONE: u8 = 1;
+/// A leaf indicator that is decided point by point (a point may lie within the on-line
+/// tolerance of one of its edges).
+pub const LEAF_POINT: u8 = 2;
+
+/// The state of the nine leaves (three per child) of a quadratic plan on one cell.
+pub type CellLeaves = [[u8; 3]; 3];
+
+/// A convex knot cell and where its quadrature points lie, for [`QuadraticPlan::classify_cell`].
+#[derive(Clone, Copy, Debug)]
+pub struct CellShape<'a> {
+    /// Vertices (absolute coordinates), counter-clockwise.
+    pub vertices: &'a [Vec2],
+    /// The fan sub-triangles `(0, i, i + 1)` that hold points.
+    pub fans: &'a [usize],
+    /// Every point has barycentric coordinates ≥ `lmin` in its fan sub-triangle.
+    pub lmin: f64,
+    /// Bounding box of the vertices.
+    pub lo: Vec2,
+    pub hi: Vec2,
+    /// Largest |coordinate| of the vertices (scale of the round-off of the points).
+    pub xmax: f64,
+}
+
+impl<'a> CellShape<'a> {
+    pub fn new(vertices: &'a [Vec2], fans: &'a [usize], lmin: f64) -> CellShape<'a> {
+        let (mut lo, mut hi) = (vertices[0], vertices[0]);
+        let mut xmax: f64 = 0.0;
+        for v in vertices {
+            lo = lo.inf(v);
+            hi = hi.sup(v);
+            xmax = xmax.max(linf(v));
+        }
+        CellShape {
+            vertices,
+            fans,
+            lmin,
+            lo,
+            hi,
+            xmax,
+        }
+    }
+}
+
+/// Cells with more vertices than this are classified point by point.
+const MAX_CELL_VERTICES: usize = 24;
+
+impl Leaf {
+    /// The value of [`Leaf::eval`] on every point of the cell, when it is certain.
+    ///
+    /// On each edge line, `s·d(x, p, q)` is affine in `x`; it is bounded on the cell's points
+    /// through its values at the vertices. The margin `m` covers the on-line tolerance at any
+    /// point of the cell (`ON_LINE_TOL · lp · lq`, the distances maximal at a vertex), the
+    /// round-off of `d` (16 ε lp lq, a few ε of each product) and the round-off of the points'
+    /// coordinates (32 ε · xmax · (lp + lq)). Below `−2m` at every vertex every point fails the
+    /// edge; when no vertex is below `−m` and each fan's largest vertex value times `lmin` exceeds
+    /// `4m`, every point passes it by more than its tolerance. Anything else is decided per point.
+    fn classify(&self, c: &CellShape) -> u8 {
+        if self.inv == 0.0 {
+            return LEAF_ZERO;
+        }
+        let nvert = c.vertices.len();
+        if nvert > MAX_CELL_VERTICES {
+            return LEAF_POINT;
+        }
+        const EPS: f64 = f64::EPSILON;
+        let mut pass = c.lmin > 0.0;
+        let mut nv = [0.0f64; MAX_CELL_VERTICES];
+        for (p, q, s, _) in &self.edges {
+            let (mut lp, mut lq): (f64, f64) = (0.0, 0.0);
+            let (mut nmin, mut nmax) = (f64::INFINITY, f64::NEG_INFINITY);
+            for (k, v) in c.vertices.iter().enumerate() {
+                let n = s * d(v, p, q);
+                nv[k] = n;
+                nmin = nmin.min(n);
+                nmax = nmax.max(n);
+                lp = lp.max(linf(&(p - v)));
+                lq = lq.max(linf(&(q - v)));
+            }
+            let m = ON_LINE_TOL * lp * lq + 16.0 * EPS * lp * lq + 32.0 * EPS * c.xmax * (lp + lq);
+            if !(nmax >= -2.0 * m) {
+                // Every point fails this edge (or the values are not finite: decide per point).
+                if nmax.is_finite() {
+                    return LEAF_ZERO;
+                }
+                return LEAF_POINT;
+            }
+            if pass {
+                if !(nmin >= -m) {
+                    pass = false;
+                } else {
+                    for &i in c.fans {
+                        let top = nv[0].max(nv[i]).max(nv[i + 1]);
+                        if !(c.lmin * top > 4.0 * m) {
+                            pass = false;
+                            break;
+                        }
+                    }
+                }
+            }
+        }
+        if pass { LEAF_ONE } else { LEAF_POINT }
+    }
+
+    /// [`Leaf::eval`] given the leaf's state on the cell of `x`.
+    #[inline]
+    fn eval_state(&self, state: u8, x: &Vec2, r: &Vec2) -> f64 {
+        match state {
+            LEAF_ZERO => 0.0,
+            LEAF_ONE => self.inv,
+            _ => self.eval(x, r),
+        }
+    }
+}
+
 /// One recursion level: the triple W, its determinant and barycentric gradients.
 #[derive(Clone, Copy, Debug)]
 struct Level {
@@ -351,6 +469,66 @@ impl QuadraticPlan {
                 kid.leaves[0].eval(x, r),
                 kid.leaves[1].eval(x, r),
                 kid.leaves[2].eval(x, r),
+            ];
+            if m == [0.0; 3] {
+                continue;
+            }
+            let lam1 = l1.lambda(x);
+            let v1 = lam1[0] * m[0] + lam1[1] * m[1] + lam1[2] * m[2];
+            let g1 = l1.glam[0] * m[0] + l1.glam[1] * m[1] + l1.glam[2] * m[2];
+            out.value += lam[i] * v1;
+            out.grad += 2.0 * level.glam[i] * v1;
+            out.hess += 2.0 * level.glam[i] * g1.transpose();
+        }
+        out.hess = 0.5 * (out.hess + out.hess.transpose());
+        out
+    }
+
+    /// The state of every leaf on the cell `c`, or `None` if the spline is zero at every point
+    /// of it (all leaves zero, or the cell is clear of the knots' bounding box).
+    pub fn classify_cell(&self, c: &CellShape) -> Option<CellLeaves> {
+        self.level.as_ref()?;
+        // Outside the closed bounding box by more than the points' round-off.
+        let gap = 16.0 * f64::EPSILON * c.xmax;
+        if c.hi.x + gap < self.lo.x
+            || c.lo.x - gap > self.hi.x
+            || c.hi.y + gap < self.lo.y
+            || c.lo.y - gap > self.hi.y
+        {
+            return None;
+        }
+        let mut out = [[LEAF_ZERO; 3]; 3];
+        let mut any = false;
+        for (i, kid) in self.kids.iter().enumerate() {
+            if kid.level.is_none() {
+                continue;
+            }
+            for k in 0..3 {
+                out[i][k] = kid.leaves[k].classify(c);
+                any |= out[i][k] != LEAF_ZERO;
+            }
+        }
+        any.then_some(out)
+    }
+
+    /// [`QuadraticPlan::eval_dir`] at a point `x` of a cell with leaf states `leaves` (from
+    /// [`QuadraticPlan::classify_cell`]): the same operations, so the same jet bit for bit.
+    pub fn eval_dir_cell(&self, x: &Vec2, r: &Vec2, leaves: &CellLeaves) -> Jet2 {
+        let Some(level) = &self.level else {
+            return Jet2::ZERO;
+        };
+        if !self.may_contain(x) {
+            return Jet2::ZERO;
+        }
+        let lam = level.lambda(x);
+        let mut out = Jet2::ZERO;
+        for (i, kid) in self.kids.iter().enumerate() {
+            let Some(l1) = &kid.level else { continue };
+            let st = &leaves[i];
+            let m = [
+                kid.leaves[0].eval_state(st[0], x, r),
+                kid.leaves[1].eval_state(st[1], x, r),
+                kid.leaves[2].eval_state(st[2], x, r),
             ];
             if m == [0.0; 3] {
                 continue;

@@ -86,6 +86,7 @@ fn projection_basis(order: usize, l: [f64; 3]) -> [f64; 6] {
 /// Why: a constant Hessian is reproduced (the bending patch test passes), and ∫ L Π N_a,αβ =
 /// ∫ L N_a,αβ for every L of the projection space, so a few points per triangle integrate the
 /// bending terms that a cell rule needs tens of points for.
+#[allow(clippy::too_many_arguments)]
 fn projected_element(
     bp: &mut BasisPoint,
     t: usize,
@@ -94,18 +95,17 @@ fn projected_element(
     rule: &Rule,
     eval: &PointEval,
     segs: &[[Vec2; 2]],
+    cell_basis: Option<&dyn Basis>,
 ) -> Result<ElemData> {
     let mut d = ElemData::default();
     let mut exact = Vec::new();
-    points(&Rule::Cells { degree: 2 }, tri, segs, &mut exact)?;
+    let exact_rule = Rule::Cells { degree: 2 };
     let bary = |p: &Vec2| crate::geom::barycentric(p, tri).0;
     let nk = projection_dim(order);
     // ∫ φ_k N_a,αβ per function a (sorted by node): exact, φ_k has degree ≤ 2 and N_a,αβ is
     // constant on each knot cell.
     let mut rhs: Vec<(u32, [[f64; 3]; 6])> = Vec::new();
-    let mut ignored = Vec::new();
-    for q in &exact {
-        eval(bp, &q.p, &mut ignored)?;
+    let mut add = |q: &QuadPoint, bp: &BasisPoint| -> Result<()> {
         let phi = projection_basis(order, bary(&q.p));
         for (i, &a) in bp.nodes.iter().enumerate() {
             let k = match rhs.binary_search_by_key(&a, |e| e.0) {
@@ -119,6 +119,19 @@ fn projected_element(
                 for c in 0..3 {
                     rhs[k].1[m][c] += q.w * phi[m] * bp.hess[i][c];
                 }
+            }
+        }
+        Ok(())
+    };
+    match cell_basis {
+        // Leaf indicators resolved once per knot cell (the same values as `eval`).
+        Some(b) => b.eval_points(t, &exact_rule, segs, &mut exact, bp, &mut add)?,
+        None => {
+            points(&exact_rule, tri, segs, &mut exact)?;
+            let mut ignored = Vec::new();
+            for q in &exact {
+                eval(bp, &q.p, &mut ignored)?;
+                add(q, bp)?;
             }
         }
     }
@@ -216,7 +229,17 @@ impl BasisTable {
         };
         let tri = basis.mesh().triangle_points(t);
         if let Some(order) = rule.hessian_projection() {
-            return projected_element(bp, t, &tri, order, rule, &eval, &basis.break_segments(t));
+            let cell_basis = if rk.is_none() { Some(basis) } else { None };
+            return projected_element(
+                bp,
+                t,
+                &tri,
+                order,
+                rule,
+                &eval,
+                &basis.break_segments(t),
+                cell_basis,
+            );
         }
         let segs = if rule.uses_cells() {
             basis.break_segments(t)
@@ -224,14 +247,28 @@ impl BasisTable {
             Vec::new()
         };
         let mut d = ElemData::default();
-        points(rule, &tri, &segs, &mut d.qps)?;
-        for q in &d.qps {
-            eval(bp, &q.p, &mut d.conds)?;
+        let row = |bp: &BasisPoint, d: &mut ElemData| {
             d.node.extend_from_slice(&bp.nodes);
             d.value.extend_from_slice(&bp.value);
             d.grad.extend_from_slice(&bp.grad);
             d.hess.extend_from_slice(&bp.hess);
             d.fn_end.push(d.node.len() as u32);
+        };
+        if rk.is_none() {
+            let mut qps = Vec::new();
+            basis.eval_points(t, rule, &segs, &mut qps, bp, &mut |_, bp| {
+                row(bp, &mut d);
+                Ok(())
+            })?;
+            d.qps = qps;
+        } else {
+            let mut qps = Vec::new();
+            points(rule, &tri, &segs, &mut qps)?;
+            for q in &qps {
+                eval(bp, &q.p, &mut d.conds)?;
+                row(bp, &mut d);
+            }
+            d.qps = qps;
         }
         d.nodes = d.node.clone();
         d.nodes.sort_unstable();

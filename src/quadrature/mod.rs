@@ -262,25 +262,7 @@ pub fn points(
         Rule::Gauss { degree } | Rule::Projected { degree, .. } => {
             push_mapped(reference_rule(degree)?, tri, out)
         }
-        Rule::Cells { degree } => {
-            let r = reference_rule(degree)?;
-            let min_area2 = 1e-15 * area2.abs();
-            // Local coordinates (relative to `origin`) keep the weights accurate far from (0, 0).
-            let (origin, cells, _) = arrangement_cells_local(tri, segments);
-            for cell in &cells {
-                let o = cell[0];
-                for w in cell[1..].windows(2) {
-                    let sub = [o, w[0], w[1]];
-                    if d(&sub[0], &sub[1], &sub[2]).abs() > min_area2 {
-                        let start = out.len();
-                        push_mapped(r, &sub, out);
-                        for q in &mut out[start..] {
-                            q.p += origin;
-                        }
-                    }
-                }
-            }
-        }
+        Rule::Cells { degree } => cell_points_checked(degree, tri, segments, out, None)?,
         Rule::CellCentroids => {
             let min_area = 0.5e-15 * area2.abs();
             let (origin, cells, _) = arrangement_cells_local(tri, segments);
@@ -300,6 +282,92 @@ pub fn points(
                     });
                 }
             }
+        }
+    }
+    Ok(())
+}
+
+/// The points of one knot cell in [`cell_points`].
+#[derive(Clone, Debug, Default)]
+pub struct CellSpan {
+    /// Range of the cell's points in the output list.
+    pub points: std::ops::Range<usize>,
+    /// The cell's vertices in absolute parametric coordinates (counter-clockwise).
+    pub vertices: Vec<Vec2>,
+    /// Fan sub-triangles that carry points: `(0, i, i + 1)` indices into `vertices`.
+    pub fans: Vec<usize>,
+}
+
+/// The points of `cells-deg<degree>` on `tri` (the same points in the same order as [`points`])
+/// with the cell each belongs to, so that a basis can resolve what is constant on a cell (which
+/// spline piece is active) once per cell. `cells` is cleared first; cells without points are left
+/// out.
+pub fn cell_points(
+    degree: usize,
+    tri: &[Vec2; 3],
+    segments: &[[Vec2; 2]],
+    out: &mut Vec<QuadPoint>,
+    cells: &mut Vec<CellSpan>,
+) -> Result<()> {
+    out.clear();
+    cells.clear();
+    let rule = Rule::Cells { degree };
+    rule.validate()?;
+    let area2 = d(&tri[0], &tri[1], &tri[2]);
+    if !area2.is_finite() || area2 == 0.0 {
+        return Err(Error::Quadrature(format!(
+            "degenerate or non-finite triangle ({}, {}), ({}, {}), ({}, {})",
+            tri[0].x, tri[0].y, tri[1].x, tri[1].y, tri[2].x, tri[2].y
+        )));
+    }
+    cell_points_checked(degree, tri, segments, out, Some(cells))
+}
+
+/// Smallest barycentric coordinate of the points of the degree-`degree` reference rule (> 0 for
+/// rules with interior points only): how far inside its fan sub-triangle a cell point lies.
+pub fn min_barycentric(degree: usize) -> Result<f64> {
+    Ok(reference_rule(degree)?
+        .iter()
+        .flat_map(|(l, _)| l.iter().copied())
+        .fold(f64::INFINITY, f64::min))
+}
+
+/// [`Rule::Cells`] on a checked triangle, optionally recording the cells.
+fn cell_points_checked(
+    degree: usize,
+    tri: &[Vec2; 3],
+    segments: &[[Vec2; 2]],
+    out: &mut Vec<QuadPoint>,
+    mut cells: Option<&mut Vec<CellSpan>>,
+) -> Result<()> {
+    let r = reference_rule(degree)?;
+    let area2 = d(&tri[0], &tri[1], &tri[2]);
+    let min_area2 = 1e-15 * area2.abs();
+    // Local coordinates (relative to `origin`) keep the weights accurate far from (0, 0).
+    let (origin, local_cells, _) = arrangement_cells_local(tri, segments);
+    for cell in &local_cells {
+        let first = out.len();
+        let mut fans = Vec::new();
+        let o = cell[0];
+        for (i, w) in cell[1..].windows(2).enumerate() {
+            let sub = [o, w[0], w[1]];
+            if d(&sub[0], &sub[1], &sub[2]).abs() > min_area2 {
+                let start = out.len();
+                push_mapped(r, &sub, out);
+                for q in &mut out[start..] {
+                    q.p += origin;
+                }
+                fans.push(i + 1);
+            }
+        }
+        if let Some(cells) = cells.as_deref_mut()
+            && out.len() > first
+        {
+            cells.push(CellSpan {
+                points: first..out.len(),
+                vertices: cell.iter().map(|v| v + origin).collect(),
+                fans,
+            });
         }
     }
     Ok(())

@@ -402,14 +402,21 @@ impl AssumedMembrane {
                     let mut exact = on_edges;
                     if exact {
                         let segs = basis.break_segments(t);
-                        crate::quadrature::points(&MOMENT_RULE, &tri, &segs, qps)?;
-                        for q in qps.iter() {
-                            basis.eval(t, &q.p, bp)?;
+                        // Spline pieces resolved once per knot cell; a point the element
+                        // misses stops the pass (`missed`) and the table's points take over.
+                        let mut missed = false;
+                        let res = basis.eval_points(t, &MOMENT_RULE, &segs, qps, bp, &mut |q, bp| {
                             if add_interior(bp, q.p, q.w, &mut eb, g1, g2).is_err() {
-                                exact = false;
-                                eb.mom.iter_mut().for_each(|v| *v = 0.0);
-                                break;
+                                missed = true;
+                                return Err(Error::Mesh(String::new()));
                             }
+                            Ok(())
+                        });
+                        if missed {
+                            exact = false;
+                            eb.mom.iter_mut().for_each(|v| *v = 0.0);
+                        } else {
+                            res?;
                         }
                     }
                     eb.exact = exact;

@@ -28,7 +28,7 @@ use crate::error::{Error, Result};
 use crate::geom::Vec2;
 use crate::linalg::{Assembler, DofPattern, SpdSolver};
 use crate::plate::{assemble_blocks, load_vector, pattern};
-use crate::quadrature::{QuadPoint, Rule, points};
+use crate::quadrature::{QuadPoint, Rule};
 
 /// A smooth map (ξ, η) ↦ r ∈ R³ with first and second derivatives.
 pub trait SurfaceMap: Sync {
@@ -348,21 +348,20 @@ pub fn control_points_l2_rule(
     let n = basis.num_functions();
     let ne = mesh.num_triangles();
     let element = |bp: &mut BasisPoint, qps: &mut Vec<QuadPoint>, t: usize| -> Result<Elem> {
-        let tri = mesh.triangle_points(t);
         let segs = if rule.uses_cells() {
             basis.break_segments(t)
         } else {
             Vec::new()
         };
-        points(rule, &tri, &segs, qps)?;
-        // First pass: the element's node set (needed for the local numbering).
+        // First pass: the element's node set (needed for the local numbering). Cell rules
+        // resolve the spline pieces once per knot cell (`Basis::eval_points`).
         let mut entries: Vec<(u32, f64)> = Vec::new();
-        let mut fn_end = Vec::with_capacity(qps.len());
-        for q in qps.iter() {
-            basis.eval(t, &q.p, bp)?;
+        let mut fn_end = Vec::new();
+        basis.eval_points(t, rule, &segs, qps, bp, &mut |_, bp| {
             entries.extend(bp.nodes.iter().copied().zip(bp.value.iter().copied()));
             fn_end.push(entries.len());
-        }
+            Ok(())
+        })?;
         let mut nodes: Vec<u32> = entries.iter().map(|e| e.0).collect();
         nodes.sort_unstable();
         nodes.dedup();
