@@ -9,7 +9,7 @@
 //! represent a given function.
 
 use super::knots::{BETAS, KnotNet, KnotParams, knot_set};
-use super::simplex::{CellLeaves, CellShape, QuadraticPlan};
+use super::simplex::{CellLeaves, CellShape, QuadraticPlan, SIDE_UNSURE, segment_side};
 use super::{Basis, BasisPoint, Jet};
 use crate::error::Result;
 use crate::geom::{Vec2, d};
@@ -211,12 +211,77 @@ impl Basis for Dms {
         let mut cells = Vec::new();
         crate::quadrature::cell_points(degree, &tri, segments, qps, &mut cells)?;
         let lmin = crate::quadrature::min_barycentric(degree)?;
+        // The knot-pair lines of the candidates, shared ones once: `line_of[10 c + k]` is the
+        // line of pair k of candidate c.
+        let cand = &self.cand[t];
+        let mut keys: Vec<([u64; 4], u32)> = Vec::with_capacity(10 * cand.len());
+        for (c, &fi) in cand.iter().enumerate() {
+            for (k, [p, q]) in self.funcs[fi as usize].plan.knot_pairs().iter().enumerate() {
+                let key = [p.x.to_bits(), p.y.to_bits(), q.x.to_bits(), q.y.to_bits()];
+                keys.push((key, (10 * c + k) as u32));
+            }
+        }
+        keys.sort_unstable();
+        let mut line_of = vec![0u32; keys.len()];
+        let mut lines: Vec<[Vec2; 2]> = Vec::new();
+        for (i, (key, slot)) in keys.iter().enumerate() {
+            if i == 0 || keys[i - 1].0 != *key {
+                let c = *slot as usize / 10;
+                lines.push(self.funcs[cand[c] as usize].plan.knot_pairs()[*slot as usize % 10]);
+            }
+            line_of[*slot as usize] = (lines.len() - 1) as u32;
+        }
+        drop(keys);
+        // Lines on one side of the whole triangle are on that side in every cell; functions
+        // zero on the whole triangle are dropped, and leaves settled there stay settled.
+        let tri_shape = CellShape::new(&tri, &[], 0.0);
+        let tri_side: Vec<u8> = lines
+            .iter()
+            .map(|[p, q]| segment_side(p, q, &tri_shape))
+            .collect();
+        // Per live candidate: its states on the triangle and the pairs whose lines each cell
+        // must decide (0: the states hold on every cell).
+        let mut live: Vec<(usize, CellLeaves, u16)> = Vec::new();
+        for (c, &fi) in cand.iter().enumerate() {
+            let sides: [u8; 10] = std::array::from_fn(|k| tri_side[line_of[10 * c + k] as usize]);
+            let plan = &self.funcs[fi as usize].plan;
+            if let Some(st) = plan.classify_cell(&sides, None) {
+                let mut need = plan.unsure_pairs(&st);
+                for k in 0..10 {
+                    if tri_side[line_of[10 * c + k] as usize] != SIDE_UNSURE {
+                        need &= !(1 << k);
+                    }
+                }
+                live.push((c, st, need));
+            }
+        }
+        const UNKNOWN: u8 = u8::MAX;
+        let mut side = vec![UNKNOWN; lines.len()];
         let mut active: Vec<(u32, CellLeaves)> = Vec::new();
         for cell in &cells {
             let shape = CellShape::new(&cell.vertices, &cell.fans, lmin);
             active.clear();
-            for &fi in &self.cand[t] {
-                if let Some(st) = self.funcs[fi as usize].plan.classify_cell(&shape) {
+            side.iter_mut().for_each(|s| *s = UNKNOWN);
+            for &(c, st_tri, need) in &live {
+                let fi = cand[c];
+                let plan = &self.funcs[fi as usize].plan;
+                if !plan.may_meet_cell(&shape) {
+                    continue;
+                }
+                let mut sides = [SIDE_UNSURE; 10];
+                for (k, sk) in sides.iter_mut().enumerate() {
+                    let l = line_of[10 * c + k] as usize;
+                    if need & (1 << k) == 0 {
+                        *sk = tri_side[l];
+                        continue;
+                    }
+                    if side[l] == UNKNOWN {
+                        let [p, q] = &lines[l];
+                        side[l] = segment_side(p, q, &shape);
+                    }
+                    *sk = side[l];
+                }
+                if let Some(st) = plan.classify_cell(&sides, Some(&st_tri)) {
                     active.push((fi, st));
                 }
             }

@@ -183,9 +183,26 @@ pub fn in_bbox(knots: &[Vec2], x: &Vec2) -> bool {
 struct Leaf {
     edges: [(Vec2, Vec2, f64, Vec2); 3],
     inv: f64,
+    /// Knot pair ([`pair_id`]) of each edge, among the plan's five knots.
+    pairs: [u8; 3],
+}
+
+/// Index 0..10 of the knot pair {i, j} (i ≠ j < 5).
+fn pair_id(i: usize, j: usize) -> u8 {
+    let (a, b) = if i < j { (i, j) } else { (j, i) };
+    // Rows of the strict upper triangle of a 5 × 5 table.
+    const START: [usize; 4] = [0, 4, 7, 9];
+    (START[a] + b - a - 1) as u8
 }
 
 impl Leaf {
+    /// The leaf of the knots `ids` (indices into the plan's knots) at positions `t`.
+    fn with_ids(t: [Vec2; 3], ids: [usize; 3]) -> Leaf {
+        let mut l = Leaf::new(t);
+        l.pairs = [0, 1, 2].map(|i| pair_id(ids[(i + 1) % 3], ids[(i + 2) % 3]));
+        l
+    }
+
     fn new(t: [Vec2; 3]) -> Leaf {
         let dv = d(&t[0], &t[1], &t[2]);
         let sign = if dv == 0.0 { 1.0 } else { dv.signum() };
@@ -201,6 +218,7 @@ impl Leaf {
         Leaf {
             edges,
             inv: if dv == 0.0 { 0.0 } else { 1.0 / dv.abs() },
+            pairs: [0; 3],
         }
     }
     #[inline]
@@ -277,59 +295,90 @@ impl<'a> CellShape<'a> {
 /// Cells with more vertices than this are classified point by point.
 const MAX_CELL_VERTICES: usize = 24;
 
+/// [`segment_side`]: `d(x, p, q)` exceeds the on-line tolerance at every point of the cell.
+pub const SIDE_POS: u8 = 1;
+/// [`segment_side`]: `d(x, p, q)` is below minus the on-line tolerance at every point.
+pub const SIDE_NEG: u8 = 2;
+/// [`segment_side`]: not certain (a point may be within the tolerance of the line).
+pub const SIDE_UNSURE: u8 = 0;
+
+/// On which side of the line through the knot pair `(p, q)` (in canonical order, see
+/// [`QuadraticPlan::knot_pairs`]) every quadrature point of the cell lies, as the half-open
+/// tests of [`Leaf::eval`] would decide it.
+///
+/// `d(x, p, q)` is affine in `x`, so on the cell's points it is bounded through its values at
+/// the vertices. The margin `m` covers the on-line tolerance at any point of the cell
+/// (`ON_LINE_TOL · lp · lq`, the ∞-distances to `p` and `q` being largest at a vertex), the
+/// round-off of `d` (16 ε lp lq, a few ε of each product) and the round-off of the points'
+/// coordinates (32 ε · xmax · (lp + lq)). Above `2m` at every vertex, or no vertex below `−m`
+/// and every fan's largest vertex value times `lmin` above `4m`, means every point is on the
+/// positive side by more than its tolerance; the same for the negative side.
+pub fn segment_side(p: &Vec2, q: &Vec2, c: &CellShape) -> u8 {
+    let nvert = c.vertices.len();
+    if nvert > MAX_CELL_VERTICES {
+        return SIDE_UNSURE;
+    }
+    const EPS: f64 = f64::EPSILON;
+    let mut nv = [0.0f64; MAX_CELL_VERTICES];
+    let (mut lp, mut lq): (f64, f64) = (0.0, 0.0);
+    let (mut nmin, mut nmax) = (f64::INFINITY, f64::NEG_INFINITY);
+    for (k, v) in c.vertices.iter().enumerate() {
+        let n = d(v, p, q);
+        nv[k] = n;
+        nmin = nmin.min(n);
+        nmax = nmax.max(n);
+        lp = lp.max(linf(&(p - v)));
+        lq = lq.max(linf(&(q - v)));
+    }
+    let m = ON_LINE_TOL * lp * lq + 16.0 * EPS * lp * lq + 32.0 * EPS * c.xmax * (lp + lq);
+    if !m.is_finite() || !nmin.is_finite() || !nmax.is_finite() {
+        return SIDE_UNSURE;
+    }
+    if nmin > 2.0 * m {
+        return SIDE_POS;
+    }
+    if nmax < -2.0 * m {
+        return SIDE_NEG;
+    }
+    if c.lmin <= 0.0 {
+        return SIDE_UNSURE;
+    }
+    let fans_beyond = |sign: f64| {
+        c.fans.iter().all(|&i| {
+            let top = (sign * nv[0]).max(sign * nv[i]).max(sign * nv[i + 1]);
+            c.lmin * top > 4.0 * m
+        })
+    };
+    if nmin >= -m && fans_beyond(1.0) {
+        return SIDE_POS;
+    }
+    if nmax <= m && fans_beyond(-1.0) {
+        return SIDE_NEG;
+    }
+    SIDE_UNSURE
+}
+
 impl Leaf {
-    /// The value of [`Leaf::eval`] on every point of the cell, when it is certain.
-    ///
-    /// On each edge line, `s·d(x, p, q)` is affine in `x`; it is bounded on the cell's points
-    /// through its values at the vertices. The margin `m` covers the on-line tolerance at any
-    /// point of the cell (`ON_LINE_TOL · lp · lq`, the distances maximal at a vertex), the
-    /// round-off of `d` (16 ε lp lq, a few ε of each product) and the round-off of the points'
-    /// coordinates (32 ε · xmax · (lp + lq)). Below `−2m` at every vertex every point fails the
-    /// edge; when no vertex is below `−m` and each fan's largest vertex value times `lmin` exceeds
-    /// `4m`, every point passes it by more than its tolerance. Anything else is decided per point.
-    fn classify(&self, c: &CellShape) -> u8 {
+    /// The value of [`Leaf::eval`] on every point of a cell, from the sides of its edge lines
+    /// on the cell ([`segment_side`], indexed by knot pair).
+    #[inline]
+    fn classify(&self, sides: &[u8; 10]) -> u8 {
         if self.inv == 0.0 {
             return LEAF_ZERO;
         }
-        let nvert = c.vertices.len();
-        if nvert > MAX_CELL_VERTICES {
-            return LEAF_POINT;
-        }
-        const EPS: f64 = f64::EPSILON;
-        let mut pass = c.lmin > 0.0;
-        let mut nv = [0.0f64; MAX_CELL_VERTICES];
-        for (p, q, s, _) in &self.edges {
-            let (mut lp, mut lq): (f64, f64) = (0.0, 0.0);
-            let (mut nmin, mut nmax) = (f64::INFINITY, f64::NEG_INFINITY);
-            for (k, v) in c.vertices.iter().enumerate() {
-                let n = s * d(v, p, q);
-                nv[k] = n;
-                nmin = nmin.min(n);
-                nmax = nmax.max(n);
-                lp = lp.max(linf(&(p - v)));
-                lq = lq.max(linf(&(q - v)));
+        let mut pass = true;
+        for (k, (_, _, s, _)) in self.edges.iter().enumerate() {
+            let side = sides[self.pairs[k] as usize];
+            // `s` turns the canonical orientation into the leaf's inside.
+            let (inside, outside) = if *s > 0.0 {
+                (SIDE_POS, SIDE_NEG)
+            } else {
+                (SIDE_NEG, SIDE_POS)
+            };
+            if side == outside {
+                return LEAF_ZERO;
             }
-            let m = ON_LINE_TOL * lp * lq + 16.0 * EPS * lp * lq + 32.0 * EPS * c.xmax * (lp + lq);
-            if !(nmax >= -2.0 * m) {
-                // Every point fails this edge (or the values are not finite: decide per point).
-                if nmax.is_finite() {
-                    return LEAF_ZERO;
-                }
-                return LEAF_POINT;
-            }
-            if pass {
-                if !(nmin >= -m) {
-                    pass = false;
-                } else {
-                    for &i in c.fans {
-                        let top = nv[0].max(nv[i]).max(nv[i + 1]);
-                        if !(c.lmin * top > 4.0 * m) {
-                            pass = false;
-                            break;
-                        }
-                    }
-                }
-            }
+            pass &= side == inside;
         }
         if pass { LEAF_ONE } else { LEAF_POINT }
     }
@@ -388,6 +437,8 @@ pub struct QuadraticPlan {
     kids: Vec<Linear>,
     lo: Vec2,
     hi: Vec2,
+    /// The knot pairs in canonical order, by [`pair_id`].
+    pairs: [[Vec2; 2]; 10],
 }
 
 impl QuadraticPlan {
@@ -397,6 +448,17 @@ impl QuadraticPlan {
             lo = lo.inf(k);
             hi = hi.sup(k);
         }
+        let mut pairs = [[Vec2::zeros(); 2]; 10];
+        for i in 0..5 {
+            for j in i + 1..5 {
+                let (a, b) = (knots[i], knots[j]);
+                pairs[pair_id(i, j) as usize] = if (a.x, a.y) <= (b.x, b.y) {
+                    [a, b]
+                } else {
+                    [b, a]
+                };
+            }
+        }
         let full = 0b11111u32;
         let Some(w) = best_triple(knots, full) else {
             return QuadraticPlan {
@@ -404,6 +466,7 @@ impl QuadraticPlan {
                 kids: Vec::new(),
                 lo,
                 hi,
+                pairs,
             };
         };
         let level = Level::new([knots[w[0]], knots[w[1]], knots[w[2]]]);
@@ -421,11 +484,14 @@ impl QuadraticPlan {
                         let lvl = Level::new([sub[w2[0]], sub[w2[1]], sub[w2[2]]]);
                         let leaves = [0, 1, 2].map(|k| {
                             let m = 0b1111u32 & !(1 << w2[k]);
-                            let t: Vec<Vec2> = (0..4)
+                            let t: Vec<usize> = (0..4)
                                 .filter(|j| m & (1 << j) != 0)
-                                .map(|j| sub[j])
+                                .map(|j| idx[j])
                                 .collect();
-                            Leaf::new([t[0], t[1], t[2]])
+                            Leaf::with_ids(
+                                [knots[t[0]], knots[t[1]], knots[t[2]]],
+                                [t[0], t[1], t[2]],
+                            )
                         });
                         Linear {
                             level: Some(lvl),
@@ -440,6 +506,7 @@ impl QuadraticPlan {
             kids,
             lo,
             hi,
+            pairs,
         }
     }
 
@@ -484,19 +551,32 @@ impl QuadraticPlan {
         out
     }
 
-    /// The state of every leaf on the cell `c`, or `None` if the spline is zero at every point
-    /// of it (all leaves zero, or the cell is clear of the knots' bounding box).
-    pub fn classify_cell(&self, c: &CellShape) -> Option<CellLeaves> {
-        self.level.as_ref()?;
-        // Outside the closed bounding box by more than the points' round-off.
+    /// The ten knot pairs in canonical order (the lines of the leaves' edges), by pair id.
+    pub fn knot_pairs(&self) -> &[[Vec2; 2]; 10] {
+        &self.pairs
+    }
+
+    /// False if the cell `c` is clear of the knots' closed bounding box by more than the
+    /// round-off of its points (then the spline is zero at all of them).
+    pub fn may_meet_cell(&self, c: &CellShape) -> bool {
         let gap = 16.0 * f64::EPSILON * c.xmax;
-        if c.hi.x + gap < self.lo.x
-            || c.lo.x - gap > self.hi.x
-            || c.hi.y + gap < self.lo.y
-            || c.lo.y - gap > self.hi.y
-        {
-            return None;
-        }
+        self.level.is_some()
+            && !(c.hi.x + gap < self.lo.x
+                || c.lo.x - gap > self.hi.x
+                || c.hi.y + gap < self.lo.y
+                || c.lo.y - gap > self.hi.y)
+    }
+
+    /// The state of every leaf on a cell from the sides of the knot pairs' lines there
+    /// (`sides[k]`: [`segment_side`] of `knot_pairs()[k]`), or `None` if the spline is zero at
+    /// every point of the cell. `parent`: the states on a region holding the cell (its
+    /// triangle); only its [`LEAF_POINT`] leaves are classified again.
+    pub fn classify_cell(
+        &self,
+        sides: &[u8; 10],
+        parent: Option<&CellLeaves>,
+    ) -> Option<CellLeaves> {
+        self.level.as_ref()?;
         let mut out = [[LEAF_ZERO; 3]; 3];
         let mut any = false;
         for (i, kid) in self.kids.iter().enumerate() {
@@ -504,11 +584,33 @@ impl QuadraticPlan {
                 continue;
             }
             for k in 0..3 {
-                out[i][k] = kid.leaves[k].classify(c);
+                out[i][k] = match parent {
+                    Some(p) if p[i][k] != LEAF_POINT => p[i][k],
+                    _ => kid.leaves[k].classify(sides),
+                };
                 any |= out[i][k] != LEAF_ZERO;
             }
         }
         any.then_some(out)
+    }
+
+    /// Bit mask of the knot pairs on the edges of the [`LEAF_POINT`] leaves of `st`: the lines
+    /// a [`QuadraticPlan::classify_cell`] with parent `st` reads.
+    pub fn unsure_pairs(&self, st: &CellLeaves) -> u16 {
+        let mut mask = 0u16;
+        for (i, kid) in self.kids.iter().enumerate() {
+            if kid.level.is_none() {
+                continue;
+            }
+            for k in 0..3 {
+                if st[i][k] == LEAF_POINT {
+                    for &p in &kid.leaves[k].pairs {
+                        mask |= 1 << p;
+                    }
+                }
+            }
+        }
+        mask
     }
 
     /// [`QuadraticPlan::eval_dir`] at a point `x` of a cell with leaf states `leaves` (from

@@ -400,8 +400,13 @@ impl AssumedMembrane {
                     // The exact rule needs every function active on the triangle in the
                     // element; a rule that misses some (the paper's) keeps its own points.
                     let mut exact = on_edges;
+                    // One list of knot segments for the interior and the edge moments.
+                    let segs = if exact || variant == MembraneStrain::Regge1 {
+                        basis.break_segments(t)
+                    } else {
+                        Vec::new()
+                    };
                     if exact {
-                        let segs = basis.break_segments(t);
                         // Spline pieces resolved once per knot cell; a point the element
                         // misses stops the pass (`missed`) and the table's points take over.
                         let mut missed = false;
@@ -434,7 +439,6 @@ impl AssumedMembrane {
                         return Ok(finish(eb, nodes, x0));
                     }
                     // Edge moments ∫_e ε_tt λ ds, split where knot lines cross the edge.
-                    let segs = basis.break_segments(t);
                     let centroid = (tri[0] + tri[1] + tri[2]) * (1.0 / 3.0);
                     for e in 0..3 {
                         let (p0, p1) = (tri[e], tri[(e + 1) % 3]);
