@@ -9,7 +9,7 @@
 //! represent a given function.
 
 use super::knots::{BETAS, KnotNet, KnotParams, knot_set};
-use super::simplex::{CellLeaves, CellShape, QuadraticPlan, SIDE_UNSURE, segment_side};
+use super::simplex::{CellLeaves, CellShape, QuadraticPlan, SIDE_UNSURE, knot_pairs, segment_side};
 use super::{Basis, BasisPoint, Jet};
 use crate::error::Result;
 use crate::geom::{Vec2, d};
@@ -215,10 +215,15 @@ impl Basis for Dms {
         // line of pair k of candidate c.
         let cand = &self.cand[t];
         let mut keys: Vec<([u64; 4], u32)> = Vec::with_capacity(10 * cand.len());
+        let mut pairs: Vec<[Vec2; 2]> = Vec::with_capacity(10 * cand.len());
         for (c, &fi) in cand.iter().enumerate() {
-            for (k, [p, q]) in self.funcs[fi as usize].plan.knot_pairs().iter().enumerate() {
+            for (k, [p, q]) in knot_pairs(&self.funcs[fi as usize].knots)
+                .iter()
+                .enumerate()
+            {
                 let key = [p.x.to_bits(), p.y.to_bits(), q.x.to_bits(), q.y.to_bits()];
                 keys.push((key, (10 * c + k) as u32));
+                pairs.push([*p, *q]);
             }
         }
         keys.sort_unstable();
@@ -226,12 +231,11 @@ impl Basis for Dms {
         let mut lines: Vec<[Vec2; 2]> = Vec::new();
         for (i, (key, slot)) in keys.iter().enumerate() {
             if i == 0 || keys[i - 1].0 != *key {
-                let c = *slot as usize / 10;
-                lines.push(self.funcs[cand[c] as usize].plan.knot_pairs()[*slot as usize % 10]);
+                lines.push(pairs[*slot as usize]);
             }
             line_of[*slot as usize] = (lines.len() - 1) as u32;
         }
-        drop(keys);
+        drop((keys, pairs));
         // Lines on one side of the whole triangle are on that side in every cell; functions
         // zero on the whole triangle are dropped, and leaves settled there stay settled.
         let tri_shape = CellShape::new(&tri, &[], 0.0);

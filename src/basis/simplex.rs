@@ -178,13 +178,31 @@ pub fn in_bbox(knots: &[Vec2], x: &Vec2) -> bool {
 
 /// A degree-0 leaf: a knot triangle and `1/|d|` (0 for a collinear triple), with its three edge
 /// tests precomputed: edge `i` in canonical order `(p, q)` and a sign `s` such that the inside is
-/// `s·d(x, p, q) > 0`, plus the inward normal for ties (the same decisions as [`in_half_open_dir`]).
+/// `s·d(x, p, q) > 0` (the same decisions as [`in_half_open_dir`]; the inward normal for ties is
+/// recomputed from them, bit for bit the stored one of before, to keep the plans small).
 #[derive(Clone, Copy, Debug)]
 struct Leaf {
-    edges: [(Vec2, Vec2, f64, Vec2); 3],
+    edges: [(Vec2, Vec2, f64); 3],
     inv: f64,
     /// Knot pair ([`pair_id`]) of each edge, among the plan's five knots.
     pairs: [u8; 3],
+}
+
+/// The ten pairs of the five knots of a quadratic plan (the lines of its leaves' edges) in
+/// canonical order, indexed as the leaves index them.
+pub fn knot_pairs(knots: &[Vec2; 5]) -> [[Vec2; 2]; 10] {
+    let mut pairs = [[Vec2::zeros(); 2]; 10];
+    for i in 0..5 {
+        for j in i + 1..5 {
+            let (a, b) = (knots[i], knots[j]);
+            pairs[pair_id(i, j) as usize] = if (a.x, a.y) <= (b.x, b.y) {
+                [a, b]
+            } else {
+                [b, a]
+            };
+        }
+    }
+    pairs
 }
 
 /// Index 0..10 of the knot pair {i, j} (i ≠ j < 5).
@@ -208,11 +226,10 @@ impl Leaf {
         let sign = if dv == 0.0 { 1.0 } else { dv.signum() };
         let edges = [0, 1, 2].map(|i| {
             let (a, b) = (t[(i + 1) % 3], t[(i + 2) % 3]);
-            let g = Vec2::new(sign * (a.y - b.y), sign * (b.x - a.x));
             if (a.x, a.y) <= (b.x, b.y) {
-                (a, b, sign, g)
+                (a, b, sign)
             } else {
-                (b, a, -sign, g)
+                (b, a, -sign)
             }
         });
         Leaf {
@@ -226,7 +243,7 @@ impl Leaf {
         if self.inv == 0.0 {
             return 0.0;
         }
-        for (p, q, s, g) in &self.edges {
+        for (p, q, s) in &self.edges {
             let num = s * d(x, p, q);
             let tol = ON_LINE_TOL * linf(&(p - x)) * linf(&(q - x));
             if num > tol {
@@ -235,6 +252,9 @@ impl Leaf {
             if num < -tol {
                 return 0.0;
             }
+            // Inward normal sign·(a.y − b.y, b.x − a.x) of the edge (a, b) as the triangle
+            // lists it; in canonical order the same numbers (up to the sign of a zero).
+            let g = Vec2::new(s * (p.y - q.y), s * (q.x - p.x));
             let gr = g.dot(r);
             let gperp = g.x * (-r.y) + g.y * r.x;
             if !(gr > 0.0 || (gr == 0.0 && gperp > 0.0)) {
@@ -303,7 +323,7 @@ pub const SIDE_NEG: u8 = 2;
 pub const SIDE_UNSURE: u8 = 0;
 
 /// On which side of the line through the knot pair `(p, q)` (in canonical order, see
-/// [`QuadraticPlan::knot_pairs`]) every quadrature point of the cell lies, as the half-open
+/// [`knot_pairs`]) every quadrature point of the cell lies, as the half-open
 /// tests of [`Leaf::eval`] would decide it.
 ///
 /// `d(x, p, q)` is affine in `x`, so on the cell's points it is bounded through its values at
@@ -367,7 +387,7 @@ impl Leaf {
             return LEAF_ZERO;
         }
         let mut pass = true;
-        for (k, (_, _, s, _)) in self.edges.iter().enumerate() {
+        for (k, (_, _, s)) in self.edges.iter().enumerate() {
             let side = sides[self.pairs[k] as usize];
             // `s` turns the canonical orientation into the leaf's inside.
             let (inside, outside) = if *s > 0.0 {
@@ -437,8 +457,6 @@ pub struct QuadraticPlan {
     kids: Vec<Linear>,
     lo: Vec2,
     hi: Vec2,
-    /// The knot pairs in canonical order, by [`pair_id`].
-    pairs: [[Vec2; 2]; 10],
 }
 
 impl QuadraticPlan {
@@ -448,17 +466,6 @@ impl QuadraticPlan {
             lo = lo.inf(k);
             hi = hi.sup(k);
         }
-        let mut pairs = [[Vec2::zeros(); 2]; 10];
-        for i in 0..5 {
-            for j in i + 1..5 {
-                let (a, b) = (knots[i], knots[j]);
-                pairs[pair_id(i, j) as usize] = if (a.x, a.y) <= (b.x, b.y) {
-                    [a, b]
-                } else {
-                    [b, a]
-                };
-            }
-        }
         let full = 0b11111u32;
         let Some(w) = best_triple(knots, full) else {
             return QuadraticPlan {
@@ -466,7 +473,6 @@ impl QuadraticPlan {
                 kids: Vec::new(),
                 lo,
                 hi,
-                pairs,
             };
         };
         let level = Level::new([knots[w[0]], knots[w[1]], knots[w[2]]]);
@@ -506,7 +512,6 @@ impl QuadraticPlan {
             kids,
             lo,
             hi,
-            pairs,
         }
     }
 
@@ -551,11 +556,6 @@ impl QuadraticPlan {
         out
     }
 
-    /// The ten knot pairs in canonical order (the lines of the leaves' edges), by pair id.
-    pub fn knot_pairs(&self) -> &[[Vec2; 2]; 10] {
-        &self.pairs
-    }
-
     /// False if the cell `c` is clear of the knots' closed bounding box by more than the
     /// round-off of its points (then the spline is zero at all of them).
     pub fn may_meet_cell(&self, c: &CellShape) -> bool {
@@ -568,7 +568,7 @@ impl QuadraticPlan {
     }
 
     /// The state of every leaf on a cell from the sides of the knot pairs' lines there
-    /// (`sides[k]`: [`segment_side`] of `knot_pairs()[k]`), or `None` if the spline is zero at
+    /// (`sides[k]`: [`segment_side`] of pair `k` of [`knot_pairs`] of its knots), or `None` if the spline is zero at
     /// every point of the cell. `parent`: the states on a region holding the cell (its
     /// triangle); only its [`LEAF_POINT`] leaves are classified again.
     pub fn classify_cell(
