@@ -9,7 +9,7 @@
 //! represent a given function.
 
 use super::knots::{BETAS, KnotNet, KnotParams, knot_set};
-use super::simplex::QuadraticPlan;
+use super::simplex::{CellLeaves, CellShape, QuadraticPlan, SIDE_UNSURE, knot_pairs, segment_side};
 use super::{Basis, BasisPoint, Jet};
 use crate::error::Result;
 use crate::geom::{Vec2, d};
@@ -141,6 +141,32 @@ impl Dms {
     }
 }
 
+impl Dms {
+    /// Adds function `fu`'s jet `j` at a point to `out` (merging by node), as [`Basis::eval`].
+    #[inline]
+    fn accumulate(fu: &DmsFunction, j: &super::simplex::Jet2, out: &mut BasisPoint) {
+        if j.value == 0.0 && j.grad == Vec2::zeros() && j.hess.norm() == 0.0 {
+            return;
+        }
+        let s = fu.scale;
+        let h = j.hess3();
+        let val = s * j.value;
+        let g = [s * j.grad.x, s * j.grad.y];
+        let hh = [s * h[0], s * h[1], s * h[2]];
+        match out.nodes.iter().position(|&n| n == fu.node) {
+            Some(k) => {
+                out.value[k] += val;
+                out.grad[k][0] += g[0];
+                out.grad[k][1] += g[1];
+                for c in 0..3 {
+                    out.hess[k][c] += hh[c];
+                }
+            }
+            None => out.push(fu.node, val, g, hh),
+        }
+    }
+}
+
 impl Basis for Dms {
     fn name(&self) -> &'static str {
         "dms"
@@ -158,24 +184,124 @@ impl Basis for Dms {
                 continue;
             }
             let j = fu.plan.eval_dir(p, &r);
-            if j.value == 0.0 && j.grad == Vec2::zeros() && j.hess.norm() == 0.0 {
-                continue;
+            Self::accumulate(fu, &j, out);
+        }
+        Ok(())
+    }
+
+    /// On cell rules the leaf indicators of every candidate function are classified once per
+    /// knot cell ([`QuadraticPlan::classify_cell`]); functions zero on the cell are dropped and
+    /// only uncertain leaves are tested at the points. Same jets, same order of the sums.
+    fn eval_points(
+        &self,
+        t: usize,
+        rule: &crate::quadrature::Rule,
+        segments: &[[Vec2; 2]],
+        qps: &mut Vec<crate::quadrature::QuadPoint>,
+        bp: &mut BasisPoint,
+        f: &mut super::PointVisitor,
+    ) -> Result<()> {
+        let crate::quadrature::Rule::Cells { degree } = *rule else {
+            return super::eval_points_pointwise(self, t, rule, segments, qps, bp, f);
+        };
+        if t >= self.mesh.num_triangles() {
+            return super::check_eval_args(&self.mesh, t, &Vec2::zeros());
+        }
+        let tri = self.mesh.triangle_points(t);
+        let mut cells = Vec::new();
+        crate::quadrature::cell_points(degree, &tri, segments, qps, &mut cells)?;
+        let lmin = crate::quadrature::min_barycentric(degree)?;
+        // The knot-pair lines of the candidates, shared ones once: `line_of[10 c + k]` is the
+        // line of pair k of candidate c.
+        let cand = &self.cand[t];
+        let mut keys: Vec<([u64; 4], u32)> = Vec::with_capacity(10 * cand.len());
+        let mut pairs: Vec<[Vec2; 2]> = Vec::with_capacity(10 * cand.len());
+        for (c, &fi) in cand.iter().enumerate() {
+            for (k, [p, q]) in knot_pairs(&self.funcs[fi as usize].knots)
+                .iter()
+                .enumerate()
+            {
+                let key = [p.x.to_bits(), p.y.to_bits(), q.x.to_bits(), q.y.to_bits()];
+                keys.push((key, (10 * c + k) as u32));
+                pairs.push([*p, *q]);
             }
-            let s = fu.scale;
-            let h = j.hess3();
-            let val = s * j.value;
-            let g = [s * j.grad.x, s * j.grad.y];
-            let hh = [s * h[0], s * h[1], s * h[2]];
-            match out.nodes.iter().position(|&n| n == fu.node) {
-                Some(k) => {
-                    out.value[k] += val;
-                    out.grad[k][0] += g[0];
-                    out.grad[k][1] += g[1];
-                    for c in 0..3 {
-                        out.hess[k][c] += hh[c];
+        }
+        keys.sort_unstable();
+        let mut line_of = vec![0u32; keys.len()];
+        let mut lines: Vec<[Vec2; 2]> = Vec::new();
+        for (i, (key, slot)) in keys.iter().enumerate() {
+            if i == 0 || keys[i - 1].0 != *key {
+                lines.push(pairs[*slot as usize]);
+            }
+            line_of[*slot as usize] = (lines.len() - 1) as u32;
+        }
+        drop((keys, pairs));
+        // Lines on one side of the whole triangle are on that side in every cell; functions
+        // zero on the whole triangle are dropped, and leaves settled there stay settled.
+        let tri_shape = CellShape::new(&tri, &[], 0.0);
+        let tri_side: Vec<u8> = lines
+            .iter()
+            .map(|[p, q]| segment_side(p, q, &tri_shape))
+            .collect();
+        // Per live candidate: its states on the triangle and the pairs whose lines each cell
+        // must decide (0: the states hold on every cell).
+        let mut live: Vec<(usize, CellLeaves, u16)> = Vec::new();
+        for (c, &fi) in cand.iter().enumerate() {
+            let sides: [u8; 10] = std::array::from_fn(|k| tri_side[line_of[10 * c + k] as usize]);
+            let plan = &self.funcs[fi as usize].plan;
+            if let Some(st) = plan.classify_cell(&sides, None) {
+                let mut need = plan.unsure_pairs(&st);
+                for k in 0..10 {
+                    if tri_side[line_of[10 * c + k] as usize] != SIDE_UNSURE {
+                        need &= !(1 << k);
                     }
                 }
-                None => out.push(fu.node, val, g, hh),
+                live.push((c, st, need));
+            }
+        }
+        const UNKNOWN: u8 = u8::MAX;
+        let mut side = vec![UNKNOWN; lines.len()];
+        let mut active: Vec<(u32, CellLeaves)> = Vec::new();
+        for cell in &cells {
+            let shape = CellShape::new(&cell.vertices, &cell.fans, lmin);
+            active.clear();
+            side.iter_mut().for_each(|s| *s = UNKNOWN);
+            for &(c, st_tri, need) in &live {
+                let fi = cand[c];
+                let plan = &self.funcs[fi as usize].plan;
+                if !plan.may_meet_cell(&shape) {
+                    continue;
+                }
+                let mut sides = [SIDE_UNSURE; 10];
+                for (k, sk) in sides.iter_mut().enumerate() {
+                    let l = line_of[10 * c + k] as usize;
+                    if need & (1 << k) == 0 {
+                        *sk = tri_side[l];
+                        continue;
+                    }
+                    if side[l] == UNKNOWN {
+                        let [p, q] = &lines[l];
+                        side[l] = segment_side(p, q, &shape);
+                    }
+                    *sk = side[l];
+                }
+                if let Some(st) = plan.classify_cell(&sides, Some(&st_tri)) {
+                    active.push((fi, st));
+                }
+            }
+            for q in &qps[cell.points.clone()] {
+                super::check_eval_args(&self.mesh, t, &q.p)?;
+                bp.clear();
+                let r = self.inward_direction(t, &q.p);
+                for (fi, st) in &active {
+                    let fu = &self.funcs[*fi as usize];
+                    if !fu.plan.may_contain(&q.p) {
+                        continue;
+                    }
+                    let j = fu.plan.eval_dir_cell(&q.p, &r, st);
+                    Self::accumulate(fu, &j, bp);
+                }
+                f(q, bp)?;
             }
         }
         Ok(())

@@ -178,29 +178,64 @@ pub fn in_bbox(knots: &[Vec2], x: &Vec2) -> bool {
 
 /// A degree-0 leaf: a knot triangle and `1/|d|` (0 for a collinear triple), with its three edge
 /// tests precomputed: edge `i` in canonical order `(p, q)` and a sign `s` such that the inside is
-/// `s·d(x, p, q) > 0`, plus the inward normal for ties (the same decisions as [`in_half_open_dir`]).
+/// `s·d(x, p, q) > 0` (the same decisions as [`in_half_open_dir`]; the inward normal for ties is
+/// recomputed from them, bit for bit the stored one of before, to keep the plans small).
 #[derive(Clone, Copy, Debug)]
 struct Leaf {
-    edges: [(Vec2, Vec2, f64, Vec2); 3],
+    edges: [(Vec2, Vec2, f64); 3],
     inv: f64,
+    /// Knot pair ([`pair_id`]) of each edge, among the plan's five knots.
+    pairs: [u8; 3],
+}
+
+/// The ten pairs of the five knots of a quadratic plan (the lines of its leaves' edges) in
+/// canonical order, indexed as the leaves index them.
+pub fn knot_pairs(knots: &[Vec2; 5]) -> [[Vec2; 2]; 10] {
+    let mut pairs = [[Vec2::zeros(); 2]; 10];
+    for i in 0..5 {
+        for j in i + 1..5 {
+            let (a, b) = (knots[i], knots[j]);
+            pairs[pair_id(i, j) as usize] = if (a.x, a.y) <= (b.x, b.y) {
+                [a, b]
+            } else {
+                [b, a]
+            };
+        }
+    }
+    pairs
+}
+
+/// Index 0..10 of the knot pair {i, j} (i ≠ j < 5).
+fn pair_id(i: usize, j: usize) -> u8 {
+    let (a, b) = if i < j { (i, j) } else { (j, i) };
+    // Rows of the strict upper triangle of a 5 × 5 table.
+    const START: [usize; 4] = [0, 4, 7, 9];
+    (START[a] + b - a - 1) as u8
 }
 
 impl Leaf {
+    /// The leaf of the knots `ids` (indices into the plan's knots) at positions `t`.
+    fn with_ids(t: [Vec2; 3], ids: [usize; 3]) -> Leaf {
+        let mut l = Leaf::new(t);
+        l.pairs = [0, 1, 2].map(|i| pair_id(ids[(i + 1) % 3], ids[(i + 2) % 3]));
+        l
+    }
+
     fn new(t: [Vec2; 3]) -> Leaf {
         let dv = d(&t[0], &t[1], &t[2]);
         let sign = if dv == 0.0 { 1.0 } else { dv.signum() };
         let edges = [0, 1, 2].map(|i| {
             let (a, b) = (t[(i + 1) % 3], t[(i + 2) % 3]);
-            let g = Vec2::new(sign * (a.y - b.y), sign * (b.x - a.x));
             if (a.x, a.y) <= (b.x, b.y) {
-                (a, b, sign, g)
+                (a, b, sign)
             } else {
-                (b, a, -sign, g)
+                (b, a, -sign)
             }
         });
         Leaf {
             edges,
             inv: if dv == 0.0 { 0.0 } else { 1.0 / dv.abs() },
+            pairs: [0; 3],
         }
     }
     #[inline]
@@ -208,7 +243,7 @@ impl Leaf {
         if self.inv == 0.0 {
             return 0.0;
         }
-        for (p, q, s, g) in &self.edges {
+        for (p, q, s) in &self.edges {
             let num = s * d(x, p, q);
             let tol = ON_LINE_TOL * linf(&(p - x)) * linf(&(q - x));
             if num > tol {
@@ -217,6 +252,9 @@ impl Leaf {
             if num < -tol {
                 return 0.0;
             }
+            // Inward normal sign·(a.y − b.y, b.x − a.x) of the edge (a, b) as the triangle
+            // lists it; in canonical order the same numbers (up to the sign of a zero).
+            let g = Vec2::new(s * (p.y - q.y), s * (q.x - p.x));
             let gr = g.dot(r);
             let gperp = g.x * (-r.y) + g.y * r.x;
             if !(gr > 0.0 || (gr == 0.0 && gperp > 0.0)) {
@@ -224,6 +262,155 @@ impl Leaf {
             }
         }
         self.inv
+    }
+}
+
+/// A leaf indicator that is 0 on a whole cell ([`QuadraticPlan::classify_cell`]).
+pub const LEAF_ZERO: u8 = 0;
+/// A leaf indicator that is `1/|d|` on a whole cell.
+pub const LEAF_ONE: u8 = 1;
+/// A leaf indicator that is decided point by point (a point may lie within the on-line
+/// tolerance of one of its edges).
+pub const LEAF_POINT: u8 = 2;
+
+/// The state of the nine leaves (three per child) of a quadratic plan on one cell.
+pub type CellLeaves = [[u8; 3]; 3];
+
+/// A convex knot cell and where its quadrature points lie, for [`QuadraticPlan::classify_cell`].
+#[derive(Clone, Copy, Debug)]
+pub struct CellShape<'a> {
+    /// Vertices (absolute coordinates), counter-clockwise.
+    pub vertices: &'a [Vec2],
+    /// The fan sub-triangles `(0, i, i + 1)` that hold points.
+    pub fans: &'a [usize],
+    /// Every point has barycentric coordinates ≥ `lmin` in its fan sub-triangle.
+    pub lmin: f64,
+    /// Bounding box of the vertices.
+    pub lo: Vec2,
+    pub hi: Vec2,
+    /// Largest |coordinate| of the vertices (scale of the round-off of the points).
+    pub xmax: f64,
+}
+
+impl<'a> CellShape<'a> {
+    pub fn new(vertices: &'a [Vec2], fans: &'a [usize], lmin: f64) -> CellShape<'a> {
+        let (mut lo, mut hi) = (vertices[0], vertices[0]);
+        let mut xmax: f64 = 0.0;
+        for v in vertices {
+            lo = lo.inf(v);
+            hi = hi.sup(v);
+            xmax = xmax.max(linf(v));
+        }
+        CellShape {
+            vertices,
+            fans,
+            lmin,
+            lo,
+            hi,
+            xmax,
+        }
+    }
+}
+
+/// Cells with more vertices than this are classified point by point.
+const MAX_CELL_VERTICES: usize = 24;
+
+/// [`segment_side`]: `d(x, p, q)` exceeds the on-line tolerance at every point of the cell.
+pub const SIDE_POS: u8 = 1;
+/// [`segment_side`]: `d(x, p, q)` is below minus the on-line tolerance at every point.
+pub const SIDE_NEG: u8 = 2;
+/// [`segment_side`]: not certain (a point may be within the tolerance of the line).
+pub const SIDE_UNSURE: u8 = 0;
+
+/// On which side of the line through the knot pair `(p, q)` (in canonical order, see
+/// [`knot_pairs`]) every quadrature point of the cell lies, as the half-open
+/// tests of [`Leaf::eval`] would decide it.
+///
+/// `d(x, p, q)` is affine in `x`, so on the cell's points it is bounded through its values at
+/// the vertices. The margin `m` covers the on-line tolerance at any point of the cell
+/// (`ON_LINE_TOL · lp · lq`, the ∞-distances to `p` and `q` being largest at a vertex), the
+/// round-off of `d` (16 ε lp lq, a few ε of each product) and the round-off of the points'
+/// coordinates (32 ε · xmax · (lp + lq)). Above `2m` at every vertex, or no vertex below `−m`
+/// and every fan's largest vertex value times `lmin` above `4m`, means every point is on the
+/// positive side by more than its tolerance; the same for the negative side.
+pub fn segment_side(p: &Vec2, q: &Vec2, c: &CellShape) -> u8 {
+    let nvert = c.vertices.len();
+    if nvert > MAX_CELL_VERTICES {
+        return SIDE_UNSURE;
+    }
+    const EPS: f64 = f64::EPSILON;
+    let mut nv = [0.0f64; MAX_CELL_VERTICES];
+    let (mut lp, mut lq): (f64, f64) = (0.0, 0.0);
+    let (mut nmin, mut nmax) = (f64::INFINITY, f64::NEG_INFINITY);
+    for (k, v) in c.vertices.iter().enumerate() {
+        let n = d(v, p, q);
+        nv[k] = n;
+        nmin = nmin.min(n);
+        nmax = nmax.max(n);
+        lp = lp.max(linf(&(p - v)));
+        lq = lq.max(linf(&(q - v)));
+    }
+    let m = ON_LINE_TOL * lp * lq + 16.0 * EPS * lp * lq + 32.0 * EPS * c.xmax * (lp + lq);
+    if !m.is_finite() || !nmin.is_finite() || !nmax.is_finite() {
+        return SIDE_UNSURE;
+    }
+    if nmin > 2.0 * m {
+        return SIDE_POS;
+    }
+    if nmax < -2.0 * m {
+        return SIDE_NEG;
+    }
+    if c.lmin <= 0.0 {
+        return SIDE_UNSURE;
+    }
+    let fans_beyond = |sign: f64| {
+        c.fans.iter().all(|&i| {
+            let top = (sign * nv[0]).max(sign * nv[i]).max(sign * nv[i + 1]);
+            c.lmin * top > 4.0 * m
+        })
+    };
+    if nmin >= -m && fans_beyond(1.0) {
+        return SIDE_POS;
+    }
+    if nmax <= m && fans_beyond(-1.0) {
+        return SIDE_NEG;
+    }
+    SIDE_UNSURE
+}
+
+impl Leaf {
+    /// The value of [`Leaf::eval`] on every point of a cell, from the sides of its edge lines
+    /// on the cell ([`segment_side`], indexed by knot pair).
+    #[inline]
+    fn classify(&self, sides: &[u8; 10]) -> u8 {
+        if self.inv == 0.0 {
+            return LEAF_ZERO;
+        }
+        let mut pass = true;
+        for (k, (_, _, s)) in self.edges.iter().enumerate() {
+            let side = sides[self.pairs[k] as usize];
+            // `s` turns the canonical orientation into the leaf's inside.
+            let (inside, outside) = if *s > 0.0 {
+                (SIDE_POS, SIDE_NEG)
+            } else {
+                (SIDE_NEG, SIDE_POS)
+            };
+            if side == outside {
+                return LEAF_ZERO;
+            }
+            pass &= side == inside;
+        }
+        if pass { LEAF_ONE } else { LEAF_POINT }
+    }
+
+    /// [`Leaf::eval`] given the leaf's state on the cell of `x`.
+    #[inline]
+    fn eval_state(&self, state: u8, x: &Vec2, r: &Vec2) -> f64 {
+        match state {
+            LEAF_ZERO => 0.0,
+            LEAF_ONE => self.inv,
+            _ => self.eval(x, r),
+        }
     }
 }
 
@@ -303,11 +490,14 @@ impl QuadraticPlan {
                         let lvl = Level::new([sub[w2[0]], sub[w2[1]], sub[w2[2]]]);
                         let leaves = [0, 1, 2].map(|k| {
                             let m = 0b1111u32 & !(1 << w2[k]);
-                            let t: Vec<Vec2> = (0..4)
+                            let t: Vec<usize> = (0..4)
                                 .filter(|j| m & (1 << j) != 0)
-                                .map(|j| sub[j])
+                                .map(|j| idx[j])
                                 .collect();
-                            Leaf::new([t[0], t[1], t[2]])
+                            Leaf::with_ids(
+                                [knots[t[0]], knots[t[1]], knots[t[2]]],
+                                [t[0], t[1], t[2]],
+                            )
                         });
                         Linear {
                             level: Some(lvl),
@@ -351,6 +541,96 @@ impl QuadraticPlan {
                 kid.leaves[0].eval(x, r),
                 kid.leaves[1].eval(x, r),
                 kid.leaves[2].eval(x, r),
+            ];
+            if m == [0.0; 3] {
+                continue;
+            }
+            let lam1 = l1.lambda(x);
+            let v1 = lam1[0] * m[0] + lam1[1] * m[1] + lam1[2] * m[2];
+            let g1 = l1.glam[0] * m[0] + l1.glam[1] * m[1] + l1.glam[2] * m[2];
+            out.value += lam[i] * v1;
+            out.grad += 2.0 * level.glam[i] * v1;
+            out.hess += 2.0 * level.glam[i] * g1.transpose();
+        }
+        out.hess = 0.5 * (out.hess + out.hess.transpose());
+        out
+    }
+
+    /// False if the cell `c` is clear of the knots' closed bounding box by more than the
+    /// round-off of its points (then the spline is zero at all of them).
+    pub fn may_meet_cell(&self, c: &CellShape) -> bool {
+        let gap = 16.0 * f64::EPSILON * c.xmax;
+        self.level.is_some()
+            && !(c.hi.x + gap < self.lo.x
+                || c.lo.x - gap > self.hi.x
+                || c.hi.y + gap < self.lo.y
+                || c.lo.y - gap > self.hi.y)
+    }
+
+    /// The state of every leaf on a cell from the sides of the knot pairs' lines there
+    /// (`sides[k]`: [`segment_side`] of pair `k` of [`knot_pairs`] of its knots), or `None` if the spline is zero at
+    /// every point of the cell. `parent`: the states on a region holding the cell (its
+    /// triangle); only its [`LEAF_POINT`] leaves are classified again.
+    pub fn classify_cell(
+        &self,
+        sides: &[u8; 10],
+        parent: Option<&CellLeaves>,
+    ) -> Option<CellLeaves> {
+        self.level.as_ref()?;
+        let mut out = [[LEAF_ZERO; 3]; 3];
+        let mut any = false;
+        for (i, kid) in self.kids.iter().enumerate() {
+            if kid.level.is_none() {
+                continue;
+            }
+            for k in 0..3 {
+                out[i][k] = match parent {
+                    Some(p) if p[i][k] != LEAF_POINT => p[i][k],
+                    _ => kid.leaves[k].classify(sides),
+                };
+                any |= out[i][k] != LEAF_ZERO;
+            }
+        }
+        any.then_some(out)
+    }
+
+    /// Bit mask of the knot pairs on the edges of the [`LEAF_POINT`] leaves of `st`: the lines
+    /// a [`QuadraticPlan::classify_cell`] with parent `st` reads.
+    pub fn unsure_pairs(&self, st: &CellLeaves) -> u16 {
+        let mut mask = 0u16;
+        for (i, kid) in self.kids.iter().enumerate() {
+            if kid.level.is_none() {
+                continue;
+            }
+            for k in 0..3 {
+                if st[i][k] == LEAF_POINT {
+                    for &p in &kid.leaves[k].pairs {
+                        mask |= 1 << p;
+                    }
+                }
+            }
+        }
+        mask
+    }
+
+    /// [`QuadraticPlan::eval_dir`] at a point `x` of a cell with leaf states `leaves` (from
+    /// [`QuadraticPlan::classify_cell`]): the same operations, so the same jet bit for bit.
+    pub fn eval_dir_cell(&self, x: &Vec2, r: &Vec2, leaves: &CellLeaves) -> Jet2 {
+        let Some(level) = &self.level else {
+            return Jet2::ZERO;
+        };
+        if !self.may_contain(x) {
+            return Jet2::ZERO;
+        }
+        let lam = level.lambda(x);
+        let mut out = Jet2::ZERO;
+        for (i, kid) in self.kids.iter().enumerate() {
+            let Some(l1) = &kid.level else { continue };
+            let st = &leaves[i];
+            let m = [
+                kid.leaves[0].eval_state(st[0], x, r),
+                kid.leaves[1].eval_state(st[1], x, r),
+                kid.leaves[2].eval_state(st[2], x, r),
             ];
             if m == [0.0; 3] {
                 continue;

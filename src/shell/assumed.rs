@@ -401,16 +401,28 @@ impl AssumedMembrane {
                     // The exact rule needs every function active on the triangle in the
                     // element; a rule that misses some (the paper's) keeps its own points.
                     let mut exact = on_edges;
+                    // One list of knot segments for the interior and the edge moments.
+                    let segs = if exact || variant == MembraneStrain::Regge1 {
+                        basis.break_segments(t)
+                    } else {
+                        Vec::new()
+                    };
                     if exact {
-                        let segs = basis.break_segments(t);
-                        crate::quadrature::points(&MOMENT_RULE, &tri, &segs, qps)?;
-                        for q in qps.iter() {
-                            basis.eval(t, &q.p, bp)?;
+                        // Spline pieces resolved once per knot cell; a point the element
+                        // misses stops the pass (`missed`) and the table's points take over.
+                        let mut missed = false;
+                        let res = basis.eval_points(t, &MOMENT_RULE, &segs, qps, bp, &mut |q, bp| {
                             if add_interior(bp, q.p, q.w, &mut eb, g1, g2).is_err() {
-                                exact = false;
-                                eb.mom.iter_mut().for_each(|v| *v = 0.0);
-                                break;
+                                missed = true;
+                                return Err(Error::Mesh(String::new()));
                             }
+                            Ok(())
+                        });
+                        if missed {
+                            exact = false;
+                            eb.mom.iter_mut().for_each(|v| *v = 0.0);
+                        } else {
+                            res?;
                         }
                     }
                     eb.exact = exact;
@@ -428,7 +440,6 @@ impl AssumedMembrane {
                         return Ok(finish(eb, nodes, x0));
                     }
                     // Edge moments ∫_e ε_tt λ ds, split where knot lines cross the edge.
-                    let segs = basis.break_segments(t);
                     let centroid = (tri[0] + tri[1] + tri[2]) * (1.0 / 3.0);
                     for e in 0..3 {
                         let (p0, p1) = (tri[e], tri[(e + 1) % 3]);
