@@ -57,8 +57,11 @@ pub struct NewtonParams {
     /// each full correction the model is told the step ([`StaticSystem::correction`]) and may
     /// form the next tangent with the stress of the linearised strain prediction. The residual,
     /// the tests and the converged answer are those of plain Newton; only the iteration changes.
-    /// Used by the assumed membrane strains (their membrane stress); a no-op elsewhere.
-    /// Default off.
+    /// Used by the assumed membrane strains (their membrane stress); a no-op for the exact
+    /// strain. Default on: with `regge1` + `proj1-deg2` on the shipped static scenes it needs
+    /// 1.0–2.5× fewer factorizations for the same answer (hemisphere with a hole 91 → 49, roll-up
+    /// 198 → 79, pull-out cylinder 223 → 186, clamped plate 43 → 43; never more), measured by
+    /// `python3 scripts/mixed_tangent_compare.py` (docs/study/mixed_tangent.md).
     pub mixed_tangent: bool,
 }
 
@@ -73,7 +76,7 @@ impl Default for NewtonParams {
             line_search_max_backtracks: 10,
             divergence_factor: 1e3,
             max_contraction: Some(4.0),
-            mixed_tangent: false,
+            mixed_tangent: true,
         }
     }
 }
