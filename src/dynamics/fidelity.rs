@@ -362,16 +362,37 @@ pub fn choose(scene: &DynamicScene, a: &AutoFidelity, base: &std::path::Path) ->
             failure: tr.failure.clone(),
         });
     };
+    // Each level is built once; later runs at another step restart it from its initial state
+    // (`Simulation::restart`), so choosing pays the set-up once per level.
+    let built: std::cell::RefCell<Vec<(usize, Simulation, super::simulation::SimState)>> =
+        Default::default();
     let build = |n: usize, h: f64, runs: &mut Vec<CostEntry>| -> Result<Simulation> {
         let tb = Instant::now();
-        let sim = Simulation::from_scene(&level_scene(scene, n, h)?, base)?;
+        let cached = {
+            let mut b = built.borrow_mut();
+            b.iter().position(|e| e.0 == n).map(|i| b.swap_remove(i))
+        };
+        let (what, sim) = match cached {
+            Some((_, mut sim, s0)) => {
+                sim.restart(&s0, h)?;
+                (format!("restart n = {n}"), sim)
+            }
+            None => (
+                format!("build n = {n}"),
+                Simulation::from_scene(&level_scene(scene, n, h)?, base)?,
+            ),
+        };
         runs.push(CostEntry {
-            what: format!("build n = {n}"),
+            what,
             seconds: tb.elapsed().as_secs_f64(),
             steps: 0,
             failure: None,
         });
         Ok(sim)
+    };
+    // Hands a simulation back for reuse, with the initial state of its level.
+    let keep = |n: usize, sim: Simulation, s0: super::simulation::SimState| {
+        built.borrow_mut().push((n, sim, s0));
     };
     let mut choice = Choice {
         position_tolerance: tol,
@@ -396,6 +417,7 @@ pub fn choose(scene: &DynamicScene, a: &AutoFidelity, base: &std::path::Path) ->
     let l1 = levels[0];
     // The coarsest level's simulation, built once: the rigid window and the first mesh run.
     let mut sim1 = build(l1, h0, &mut runs)?;
+    let s0_1 = sim1.state();
     let mut base_run: Option<Track> = None;
 
     // 1. Rigid bodies: the cheapest model, so estimated first.
@@ -409,8 +431,9 @@ pub fn choose(scene: &DynamicScene, a: &AutoFidelity, base: &std::path::Path) ->
             Err(e) => choice.rigid_note = Some(format!("not applicable: {e}")),
             Ok(r1) => {
                 let sim2 = build(levels[1], h0, &mut runs)?;
+                let s0_2 = sim2.state();
                 let r2 = RigidModel::from_simulation(&sim2)?;
-                drop(sim2);
+                keep(levels[1], sim2, s0_2);
                 let tr1 = r1.track(horizon, sample);
                 log(
                     format!("rigid (bodies of n = {l1}) over {horizon} s"),
@@ -557,7 +580,9 @@ pub fn choose(scene: &DynamicScene, a: &AutoFidelity, base: &std::path::Path) ->
     // 2. The step, on the coarsest level.
     let track_at = |n: usize, h: f64, runs: &mut Vec<CostEntry>| -> Result<Track> {
         let mut sim = build(n, h, runs)?;
+        let s0 = sim.state();
         let tr = flexible_track(&mut sim, horizon, sample);
+        keep(n, sim, s0);
         runs.push(CostEntry {
             what: format!("flexible n = {n}, h = {h} s over {horizon} s"),
             seconds: tr.seconds,
@@ -578,7 +603,7 @@ pub fn choose(scene: &DynamicScene, a: &AutoFidelity, base: &std::path::Path) ->
             t
         }
     };
-    drop(sim1);
+    keep(l1, sim1, s0_1);
     if let Some(f) = &t_base.failure {
         return Err(Error::Linalg(format!(
             "fidelity: the coarsest candidate (n = {l1}, h = {h0} s) failed {f}"

@@ -579,6 +579,20 @@ impl Simulation {
         }
     }
 
+    /// Back to a saved state (usually the initial one) with another fixed step: what a fresh
+    /// build of the same scene at `max_step` would do from there, without the set-up.
+    pub fn restart(&mut self, s: &SimState, max_step: f64) -> Result<()> {
+        if !(max_step.is_finite() && max_step > 0.0) {
+            return Err(Error::Input(format!(
+                "restart: max_step = {max_step} must be positive and finite"
+            )));
+        }
+        self.set_state(s)?;
+        self.h_max = max_step;
+        self.h_next = max_step;
+        Ok(())
+    }
+
     pub fn set_state(&mut self, s: &SimState) -> Result<()> {
         if s.version != SIM_STATE_VERSION {
             return Err(Error::Input(format!(
