@@ -113,6 +113,7 @@ fn mixed_tangent_gives_the_same_answer_with_fewer_factorizations_on_the_hemisphe
     v["mesh"]["rectangle"]["ny"] = 8.into();
     v["basis"] = serde_json::json!({"quadrature": "proj1-deg2", "membrane_strain": "regge1"});
     v.as_object_mut().unwrap().remove("output");
+    v["newton"]["mixed_tangent"] = false.into();
     let plain = run(&v.to_string(), "plain");
     v["newton"]["mixed_tangent"] = true.into();
     let mixed = run(&v.to_string(), "mixed");
@@ -136,4 +137,13 @@ fn mixed_tangent_gives_the_same_answer_with_fewer_factorizations_on_the_hemisphe
     );
     println!("factorizations: plain {fp}, mixed {fm}; probes {a:?} / {b:?}");
     assert!(fm < fp, "mixed {fm} not below plain {fp}");
+}
+
+/// The default is on: chosen by `scripts/mixed_tangent_compare.py` (docs/study/mixed_tangent.md),
+/// never more factorizations than plain Newton on the shipped static scenes.
+#[test]
+fn the_mixed_tangent_is_the_default() {
+    assert!(rkdms::solver::NewtonParams::default().mixed_tangent);
+    let p: rkdms::solver::NewtonParams = serde_json::from_str("{}").unwrap();
+    assert!(p.mixed_tangent);
 }
