@@ -572,13 +572,30 @@ impl AssumedMembrane {
         ke: Option<&mut [f64]>,
         scratch: &mut Vec<f64>,
     ) -> f64 {
+        self.dispatch(t, table, refs, mat, x, None, fe, ke, scratch)
+    }
+
+    /// The AVX2 build of [`Self::element_impl`] where the CPU has it, else the baseline.
+    #[allow(clippy::too_many_arguments)]
+    fn dispatch(
+        &self,
+        t: usize,
+        table: &BasisTable,
+        refs: &[RefPoint],
+        mat: &ShellMaterial,
+        x: &[[f64; 3]],
+        m_state: Option<&[f64; NM]>,
+        fe: Option<&mut [f64]>,
+        ke: Option<&mut [f64]>,
+        scratch: &mut Vec<f64>,
+    ) -> f64 {
         #[cfg(target_arch = "x86_64")]
         if super::jet_kernel::avx2() {
             // SAFETY: the CPU has AVX2 (checked). Same operations in the same order as the
             // baseline build (no FMA), so the same bits, 4-wide.
-            return unsafe { self.element_avx2(t, table, refs, mat, x, None, fe, ke, scratch) };
+            return unsafe { self.element_avx2(t, table, refs, mat, x, m_state, fe, ke, scratch) };
         }
-        self.element_impl(t, table, refs, mat, x, None, fe, ke, scratch)
+        self.element_impl(t, table, refs, mat, x, m_state, fe, ke, scratch)
     }
 
     /// The tangent of element `t` with the membrane state taken from the strain moments
@@ -599,24 +616,7 @@ impl AssumedMembrane {
         ke: &mut [f64],
         scratch: &mut Vec<f64>,
     ) -> f64 {
-        #[cfg(target_arch = "x86_64")]
-        if super::jet_kernel::avx2() {
-            // SAFETY: as in `element`.
-            return unsafe {
-                self.element_avx2(
-                    t,
-                    table,
-                    refs,
-                    mat,
-                    x,
-                    Some(m_state),
-                    None,
-                    Some(ke),
-                    scratch,
-                )
-            };
-        }
-        self.element_impl(
+        self.dispatch(
             t,
             table,
             refs,
@@ -629,16 +629,15 @@ impl AssumedMembrane {
         )
     }
 
-    /// Strain moments of element `t` at `x` and their linearisation along `dx`:
-    /// `(m(x), m(x) + ∂m/∂x · dx)` (m is quadratic in x, so the second is m(x + dx) without its
-    /// term quadratic in dx).
-    pub fn moments_and_linearisation(
+    /// Strain moments of element `t` at `x`, linearised along `dx`: `m(x) + ∂m/∂x · dx` (m is
+    /// quadratic in x, so this is m(x + dx) without its term quadratic in dx).
+    pub fn linearised_moments(
         &self,
         t: usize,
         table: &BasisTable,
         x: &[[f64; 3]],
         dx: &[[f64; 3]],
-    ) -> ([f64; NM], [f64; NM]) {
+    ) -> [f64; NM] {
         let nodes = &table.elem_nodes[t];
         let n = nodes.len();
         let mom = &self.mom[self.mom_off[t]..self.mom_off[t + 1]];
@@ -653,8 +652,7 @@ impl AssumedMembrane {
                 dt[3 * a + c] = dx[node as usize][c] - d0[c];
             }
         }
-        let m = gram_moments(mom, n, &xt, xr);
-        let mut lin = m;
+        let mut lin = gram_moments(mom, n, &xt, xr);
         for (idx, (a, b)) in PackedPairs::new(n).enumerate() {
             let mut g = 0.0;
             for c in 0..3 {
@@ -666,7 +664,7 @@ impl AssumedMembrane {
                 lin[r] += mr[r] * g;
             }
         }
-        (m, lin)
+        lin
     }
 
     #[cfg(target_arch = "x86_64")]

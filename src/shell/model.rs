@@ -344,7 +344,7 @@ impl ShellModel {
         Some(
             (0..self.table.num_elements())
                 .into_par_iter()
-                .map(|t| am.moments_and_linearisation(t, &self.table, x, dx).1)
+                .map(|t| am.linearised_moments(t, &self.table, x, dx))
                 .collect(),
         )
     }
