@@ -10,7 +10,7 @@ JSON line per run. Scenes and outputs go to /tmp/hemi_runs/. One thread (RAYON_N
 
 Keys: n, diagonal, t (thickness; the load is scaled by (t/0.04)^3), linear (bool: one step at
 load x 1e-6, values scaled back by 1e6),
-membrane, quad, offset, cp (l2 | quasi_interpolant), spread (a: each point load becomes a uniform load on a 2a x a patch
+membrane, quad, offset, stab (membrane_stabilization alpha), cp (l2 | quasi_interpolant), spread (a: each point load becomes a uniform load on a 2a x a patch
  at the equator, parametric = arc length units; 0 = point load), steps (max increment).
 """
 import json, math, os, subprocess, sys, time
@@ -32,6 +32,8 @@ def scene(o):
     b = {"membrane_strain": o.get("membrane", "regge1"), "quadrature": o.get("quad", "proj1-deg2")}
     if "offset" in o:
         b["knot_offset"] = o["offset"]
+    if "stab" in o:
+        b["membrane_stabilization"] = o["stab"]
     s["basis"] = b
     # The paper command fits the hole hemisphere with the quasi-interpolant; scenes default to l2.
     s["control_points"] = o.get("cp", "quasi_interpolant")

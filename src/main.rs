@@ -76,7 +76,7 @@ enum Command {
         /// Clamped plate: membrane law, svk (the paper's), hencky (logarithmic strain) or biot.
         #[arg(long, default_value = "svk")]
         membrane_law: String,
-        /// Membrane strain: exact, regge1, l2-p1 or l2-p0 (assumed strains against locking).
+        /// Membrane strain: exact, regge1, l2-p1, l2-p0 or regge1-stab (assumed strains against locking).
         #[arg(long, default_value = "exact")]
         membrane_strain: String,
     },
@@ -119,7 +119,7 @@ enum Bench {
         /// default: the study's choice).
         #[arg(long)]
         quadrature: Option<String>,
-        /// Membrane strain: exact, regge1, l2-p1, l2-p0.
+        /// Membrane strain: exact, regge1, l2-p1, l2-p0, regge1-stab.
         #[arg(long, default_value = "exact")]
         membrane_strain: String,
         /// Print one JSON array on stdout.
@@ -193,7 +193,7 @@ enum Bench {
             default_value = "paper,cells-centroid,cells-deg1"
         )]
         quadrature: Vec<String>,
-        /// Membrane strains, comma separated (exact, regge1, l2-p1, l2-p0).
+        /// Membrane strains, comma separated (exact, regge1, l2-p1, l2-p0, regge1-stab).
         #[arg(long, value_delimiter = ',', default_value = "exact,regge1")]
         membrane_strain: Vec<String>,
         /// Threads of the second measurement (the first is one thread).
@@ -253,7 +253,7 @@ enum Study {
         #[arg(long, value_delimiter = ',')]
         only: Vec<String>,
     },
-    /// Assumed membrane strains (exact, regge1, l2-p1, l2-p0) over the hemisphere with a hole, the
+    /// Assumed membrane strains (exact, regge1, l2-p1, l2-p0, regge1-stab) over the hemisphere with a hole, the
     /// pull-out cylinder and the clamped plate: errors, DOFs, wall time, charts, the choice.
     Membrane {
         /// Output directory (membrane.json, membrane.md, charts).

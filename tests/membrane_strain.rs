@@ -9,10 +9,11 @@ use rkdms::scene::common::{
 use rkdms::shell::assumed::MembraneStrain;
 use std::path::Path;
 
-const VARIANTS: [MembraneStrain; 3] = [
+const VARIANTS: [MembraneStrain; 4] = [
     MembraneStrain::Regge1,
     MembraneStrain::L2P1,
     MembraneStrain::L2P0,
+    MembraneStrain::Regge1Stab,
 ];
 
 /// The rules with which both patch tests must pass: `cells-deg1`, the one point per knot cell of

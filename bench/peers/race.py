@@ -49,12 +49,13 @@ PLANS = {
         "smoke": {"q4": [4], "t3": [4], "ours": [("dms", ["--quadrature", "cells-deg1", "--step", "50"], ["4"])]},
         "quick": {"q4": [8, 16], "t3": [8, 16, 32],
                   "ours": [("dms", ["--quadrature", "cells-deg1", "--step", "50"], ["8", "16"]),
-                           ("dms-regge1", ["--quadrature", "cells-centroid", "--step", "50", "--membrane-strain", "regge1"], ["8", "16", "32"]),
-                           ("dms-regge1-proj1", ["--quadrature", "proj1-deg2", "--step", "50", "--membrane-strain", "regge1"], ["16", "24", "32", "40"])]},
+                           ("dms-regge1-proj1", ["--quadrature", "proj1-deg2", "--step", "50", "--membrane-strain", "regge1"], ["16", "24", "32"]),
+                           ("dms-regge1-stab", ["--quadrature", "proj1-deg2", "--step", "50", "--membrane-strain", "regge1-stab"], ["8", "12", "16", "24"])]},
         "full": {"q4": [8, 16, 32], "t3": [8, 16, 32, 64],
                  "ours": [("dms", ["--quadrature", "cells-deg1", "--step", "50"], ["16", "32", "64", "96"]),
                           ("dms-regge1", ["--quadrature", "cells-centroid", "--step", "50", "--membrane-strain", "regge1"], ["16", "32", "48", "64"]),
-                          ("dms-regge1-proj1", ["--quadrature", "proj1-deg2", "--step", "50", "--membrane-strain", "regge1"], ["16", "24", "32", "40", "48"])]},
+                          ("dms-regge1-proj1", ["--quadrature", "proj1-deg2", "--step", "50", "--membrane-strain", "regge1"], ["16", "24", "32", "40", "48"]),
+                          ("dms-regge1-stab", ["--quadrature", "proj1-deg2", "--step", "50", "--membrane-strain", "regge1-stab"], ["8", "12", "16", "24", "32"])]},
     },
     "clamped-plate": {
         "smoke": {"q4": [4], "t3": [4], "ours": [("dms", ["--follower", "--quadrature", "cells-deg1"], ["I"])]},
@@ -77,9 +78,11 @@ PLANS = {
     "pull-out-cylinder": {
         "smoke": {"q4": [6], "t3": [6], "ours": [("dms", ["--quadrature", "cells-deg1", "--arc", "0.3"], ["6x4"])]},
         "quick": {"q4": [12, 24], "t3": [12, 24],
-                  "ours": [("dms", ["--quadrature", "cells-deg1", "--arc", "0.3"], ["12x8", "24x16"])]},
+                  "ours": [("dms", ["--quadrature", "cells-deg1", "--arc", "0.3"], ["12x8", "24x16"]),
+                           ("dms-regge1-stab", ["--quadrature", "proj1-deg2", "--arc", "0.3", "--membrane-strain", "regge1-stab"], ["12x8", "24x16"])]},
         "full": {"q4": [12, 24, 48], "t3": [12, 24, 48],
-                 "ours": [("dms", ["--quadrature", "cells-deg1", "--arc", "0.3"], ["12x8", "24x16", "48x32"])]},
+                 "ours": [("dms", ["--quadrature", "cells-deg1", "--arc", "0.3"], ["12x8", "24x16", "48x32"]),
+                          ("dms-regge1-stab", ["--quadrature", "proj1-deg2", "--arc", "0.3", "--membrane-strain", "regge1-stab"], ["12x8", "24x16", "48x32"])]},
     },
 }
 
@@ -88,6 +91,7 @@ OURS_ELEMENT = {
     "dms-biot": "rkdms C1 quadratic DMS triangle (rotation-free KL, Biot membrane law)",
     "dms-regge1": "rkdms C1 quadratic DMS triangle with the assumed Regge membrane strain (St. Venant-Kirchhoff), one point per knot cell",
     "dms-regge1-proj1": "rkdms C1 quadratic DMS triangle with the assumed Regge membrane strain and the linear projection of the curvature (St. Venant-Kirchhoff), 3 points per triangle",
+    "dms-regge1-stab": "rkdms C1 quadratic DMS triangle with the curvature-stabilized Regge membrane strain and the linear projection of the curvature (St. Venant-Kirchhoff), 3 points per triangle",
 }
 KRATOS_LABEL = {"q4": "Kratos thin corotational quad (ShellThinElementCorotational3D4N)",
                 "t3": "Kratos thin corotational triangle (ShellThinElementCorotational3D3N)"}

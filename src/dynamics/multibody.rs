@@ -278,7 +278,13 @@ impl Multibody {
             let old = &b.body.model;
             // The assumed membrane strain is part of the model: rebuild it on the new reference.
             let model = ShellModel::new(old.table.clone(), x0, *old.material())
-                .and_then(|m| m.with_membrane_strain(old.membrane_strain(), b.body.basis()))
+                .and_then(|m| {
+                    m.with_assumed_membrane(
+                        old.membrane_strain(),
+                        old.membrane_stabilization(),
+                        b.body.basis(),
+                    )
+                })
                 .map_err(|e| Error::Input(format!("body {}: {e}", b.name)))?;
             let mass =
                 MassMatrix::from_rule(&model, b.body.basis(), &b.mass_rule, b.mass.areal_density)?;

@@ -256,6 +256,10 @@ pub struct BasisSpec {
     /// ([`crate::shell::assumed`]).
     #[serde(default)]
     pub membrane_strain: MembraneStrain,
+    /// α of the stabilized assumed strain (`regge1-stab` defaults to
+    /// [`crate::shell::assumed::STABILIZATION_ALPHA`]; also accepted with `regge1` and `l2-p1`).
+    #[serde(default)]
+    pub membrane_stabilization: Option<f64>,
 }
 
 fn default_kind() -> BasisKind {
@@ -269,11 +273,17 @@ impl Default for BasisSpec {
             knot_offset: None,
             quadrature: None,
             membrane_strain: MembraneStrain::Exact,
+            membrane_stabilization: None,
         }
     }
 }
 
 impl BasisSpec {
+    /// The stabilization α the body uses: the key, else the variant's default.
+    pub fn stabilization(&self) -> Option<f64> {
+        self.membrane_stabilization
+            .or(self.membrane_strain.default_stabilization())
+    }
     pub fn rule(&self) -> Result<Rule> {
         match &self.quadrature {
             Some(q) => q.parse(),
@@ -392,7 +402,8 @@ pub fn build_body_staged(
         let x0 = read_control_points(&base.join(path), built.basis().num_functions())?;
         stages.mark("geometry");
         let model = ShellModel::new(table, x0, material)?
-            .with_membrane_strain(basis.membrane_strain, built.basis())?;
+            .with_assumed_membrane(basis.membrane_strain, basis.stabilization(), built.basis())
+            .map_err(|e| Error::Input(format!("basis: {e}")))?;
         stages.mark("model");
         return Ok(Body {
             basis: built,
@@ -416,7 +427,8 @@ pub fn build_body_staged(
     };
     stages.mark("geometry");
     let model = ShellModel::new(table, x0, material)?
-        .with_membrane_strain(basis.membrane_strain, built.basis())?;
+        .with_assumed_membrane(basis.membrane_strain, basis.stabilization(), built.basis())
+        .map_err(|e| Error::Input(format!("basis: {e}")))?;
     stages.mark("model");
     Ok(Body {
         basis: built,

@@ -54,14 +54,25 @@ pub enum MembraneStrain {
     L2P1,
     #[serde(rename = "l2-p0")]
     L2P0,
+    /// `regge1` with the deviation from its element mean scaled down on thin, coarse elements
+    /// ([`AssumedMembrane::stabilize`], α = [`STABILIZATION_ALPHA`]).
+    #[serde(rename = "regge1-stab")]
+    Regge1Stab,
 }
 
+/// α of `regge1-stab`: s² = 1 / (1 + α (h² κ / t)²) ([`AssumedMembrane::stabilize`]). Chosen
+/// by the hemisphere sweep of docs/study/membrane_stabilization.md: at 16×16×2 α = 100 gives
+/// −0.94 % / −0.26 % against Sze; 300 overshoots uB by 18 % at 8×8×2; 1000 does not converge
+/// at 8×8×2.
+pub const STABILIZATION_ALPHA: f64 = 100.0;
+
 impl MembraneStrain {
-    pub const ALL: [MembraneStrain; 4] = [
+    pub const ALL: [MembraneStrain; 5] = [
         MembraneStrain::Exact,
         MembraneStrain::Regge1,
         MembraneStrain::L2P1,
         MembraneStrain::L2P0,
+        MembraneStrain::Regge1Stab,
     ];
     pub fn name(&self) -> &'static str {
         match self {
@@ -69,13 +80,25 @@ impl MembraneStrain {
             MembraneStrain::Regge1 => "regge1",
             MembraneStrain::L2P1 => "l2-p1",
             MembraneStrain::L2P0 => "l2-p0",
+            MembraneStrain::Regge1Stab => "regge1-stab",
+        }
+    }
+    /// The Regge edge moments define R (`regge1`, `regge1-stab`).
+    fn regge(&self) -> bool {
+        matches!(self, MembraneStrain::Regge1 | MembraneStrain::Regge1Stab)
+    }
+    /// The stabilization α the variant uses unless told otherwise.
+    pub fn default_stabilization(&self) -> Option<f64> {
+        match self {
+            MembraneStrain::Regge1Stab => Some(STABILIZATION_ALPHA),
+            _ => None,
         }
     }
     /// Number of moments (= coefficients of R) per triangle.
     fn moments(&self) -> usize {
         match self {
             MembraneStrain::Exact => 0,
-            MembraneStrain::Regge1 | MembraneStrain::L2P1 => 9,
+            MembraneStrain::Regge1 | MembraneStrain::Regge1Stab | MembraneStrain::L2P1 => 9,
             MembraneStrain::L2P0 => 3,
         }
     }
@@ -94,7 +117,8 @@ impl std::str::FromStr for MembraneStrain {
             .copied()
             .ok_or_else(|| {
                 Error::Input(format!(
-                    "membrane_strain = \"{s}\": expected one of exact, regge1, l2-p1, l2-p0"
+                    "membrane_strain = \"{s}\": expected one of {}",
+                    MembraneStrain::ALL.map(|m| m.name()).join(", ")
                 ))
             })
     }
@@ -145,6 +169,8 @@ pub struct AssumedMembrane {
     /// For St. Venant-Kirchhoff the membrane energy is ½ mᵀ D m with a constant D per element
     /// (nm × nm): precomputed by [`AssumedMembrane::precompute_linear`] for one material.
     linear: Option<LinearMembrane>,
+    /// α of [`AssumedMembrane::stabilize`] once applied.
+    stabilization: Option<f64>,
 }
 
 /// D = G⁻ᵀ (Σ_q w_q dA Lᵀ Qᵀ h C Q L) G⁻¹ per element, valid for `material` only.
@@ -212,7 +238,7 @@ fn moment_matrix(v: MembraneStrain, tri: &[Vec2; 3], area: f64) -> DMatrix<f64> 
                 }
             }
         }
-        MembraneStrain::Regge1 => {
+        MembraneStrain::Regge1 | MembraneStrain::Regge1Stab => {
             for e in 0..3 {
                 let (i, j) = (e, (e + 1) % 3);
                 let t = tri[j] - tri[i];
@@ -402,7 +428,7 @@ impl AssumedMembrane {
                     // element; a rule that misses some (the paper's) keeps its own points.
                     let mut exact = on_edges;
                     // One list of knot segments for the interior and the edge moments.
-                    let segs = if exact || variant == MembraneStrain::Regge1 {
+                    let segs = if exact || variant.regge() {
                         basis.break_segments(t)
                     } else {
                         Vec::new()
@@ -436,7 +462,7 @@ impl AssumedMembrane {
                             add_interior(bp, table.qp_pos[q], table.qp_w[q], &mut eb, g1, g2)?;
                         }
                     }
-                    if variant != MembraneStrain::Regge1 {
+                    if !variant.regge() {
                         return Ok(finish(eb, nodes, x0));
                     }
                     // Edge moments ∫_e ε_tt λ ds, split where knot lines cross the edge.
@@ -481,6 +507,7 @@ impl AssumedMembrane {
             edge_points: 0,
             exact_moments: 0,
             linear: None,
+            stabilization: None,
         };
         am.mom_off.push(0);
         for e in elems {
@@ -500,6 +527,89 @@ impl AssumedMembrane {
             am.exact_moments += e.exact as usize;
         }
         Ok(Some(am))
+    }
+
+    /// Scales the deviation of R from its element mean: R̃ = R̄ + s (R − R̄) with
+    /// s² = 1 / (1 + α γ²), γ = h² κ / t the membrane-locking parameter of a curved element
+    /// (t the thickness, κ the largest principal curvature of the reference, h the smallest
+    /// altitude of the element in the reference metric: the parametric altitude scaled by
+    /// √(physical / parametric area)).
+    ///
+    /// Why: inextensional bending of a curved element of size h forces membrane strains whose
+    /// energy exceeds the bending energy by about γ²; that excess is the locking. The element
+    /// mean R̄ (three constraints per element, the count of `l2-p0`) keeps its full stiffness;
+    /// the linear part, whose extra constraints lock, is scaled by s² ≈ 1 / (α γ²), that is
+    /// like a bending term. Flat elements keep `regge1` (s = 1: no membrane locking in a flat
+    /// reference, and the in-plane bending of coarse strips stays stiff), constant strains are
+    /// reproduced (patch test), s > 0 keeps the rank of `regge1` (six zero-energy modes), and
+    /// s → 1 as h → 0, so the element converges to `regge1`. Energy, force and tangent all
+    /// see it through G⁻¹, which becomes S G⁻¹.
+    pub fn stabilize(
+        &mut self,
+        basis: &dyn Basis,
+        table: &BasisTable,
+        refs: &[RefPoint],
+        thickness: f64,
+        alpha: f64,
+    ) -> Result<()> {
+        if !(alpha.is_finite() && alpha > 0.0) {
+            return Err(Error::Input(format!(
+                "membrane stabilization alpha = {alpha}: must be finite and > 0"
+            )));
+        }
+        if !self.variant.linear() {
+            return Err(Error::Input(format!(
+                "membrane stabilization needs a linear assumed strain, not {}",
+                self.variant
+            )));
+        }
+        let mesh = basis.mesh();
+        let nm = self.nm;
+        for t in 0..self.ginv.len() {
+            let tri = mesh.triangle_points(t);
+            let a_par = mesh.triangle_area(t).abs();
+            let a_phys: f64 = table
+                .points_of(t)
+                .map(|q| table.qp_w[q] * refs[q].da())
+                .sum();
+            let l_max = (0..3)
+                .map(|e| (tri[(e + 1) % 3] - tri[e]).norm())
+                .fold(0.0, f64::max);
+            let h2 = 4.0 * a_par * a_par / (l_max * l_max) * (a_phys / a_par);
+            // Largest principal curvature |κ|, area-weighted mean over the element's points.
+            let mut kappa = 0.0;
+            for q in table.points_of(t) {
+                let r = &refs[q];
+                let m = r.metric();
+                let shape = m.try_inverse().unwrap_or(m) * r.curvature();
+                let (hm, k) = (0.5 * shape.trace(), shape.determinant());
+                kappa += table.qp_w[q] * r.da() * (hm.abs() + (hm * hm - k).max(0.0).sqrt());
+            }
+            kappa /= a_phys;
+            let gamma = h2 * kappa / thickness;
+            let s = (1.0 / (1.0 + alpha * gamma * gamma)).sqrt();
+            let gi = self.ginv[t];
+            let mut out = [0.0; NM * NM];
+            // Rows 3k + c of G⁻¹ give the coefficient of component c at vertex k.
+            for k in 0..3 {
+                for c in 0..3 {
+                    for j in 0..3 {
+                        let w = (1.0 - s) / 3.0 + if j == k { s } else { 0.0 };
+                        for col in 0..nm {
+                            out[(3 * k + c) * nm + col] += w * gi[(3 * j + c) * nm + col];
+                        }
+                    }
+                }
+            }
+            self.ginv[t] = out;
+        }
+        self.stabilization = Some(alpha);
+        Ok(())
+    }
+
+    /// The α of [`AssumedMembrane::stabilize`], if applied.
+    pub fn stabilization(&self) -> Option<f64> {
+        self.stabilization
     }
 
     fn lambda(&self, t: usize, p: Vec2) -> [f64; 3] {
@@ -1008,7 +1118,7 @@ fn interior_weights_of(
     out: &mut [(usize, usize, f64); NM],
 ) -> usize {
     match variant {
-        MembraneStrain::Regge1 => {
+        MembraneStrain::Regge1 | MembraneStrain::Regge1Stab => {
             for c in 0..3 {
                 out[c] = (6 + c, c, wq);
             }

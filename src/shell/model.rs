@@ -84,15 +84,46 @@ impl ShellModel {
     /// Uses the assumed membrane strain `variant` ([`super::assumed`]); `basis` is the basis
     /// the table was built on (for the edge points of the Regge variant).
     pub fn with_membrane_strain(
-        mut self,
+        self,
         variant: MembraneStrain,
         basis: &dyn crate::basis::Basis,
     ) -> Result<ShellModel> {
+        self.with_assumed_membrane(variant, variant.default_stabilization(), basis)
+    }
+
+    /// [`ShellModel::with_membrane_strain`] with the stabilization α of
+    /// [`AssumedMembrane::stabilize`] (None: none; an error for `exact` and `l2-p0`).
+    pub fn with_assumed_membrane(
+        mut self,
+        variant: MembraneStrain,
+        stabilization: Option<f64>,
+        basis: &dyn crate::basis::Basis,
+    ) -> Result<ShellModel> {
         self.membrane = AssumedMembrane::build(variant, basis, &self.table, &self.x0)?;
+        match (&mut self.membrane, stabilization) {
+            (Some(am), Some(alpha)) => am.stabilize(
+                basis,
+                &self.table,
+                &self.refs,
+                self.material.thickness(),
+                alpha,
+            )?,
+            (None, Some(_)) => {
+                return Err(Error::Input(format!(
+                    "membrane stabilization needs an assumed membrane strain, not {variant}"
+                )));
+            }
+            _ => {}
+        }
         if let Some(am) = &mut self.membrane {
             am.precompute_linear(&self.table, &self.refs, &self.material);
         }
         Ok(self)
+    }
+
+    /// α of the stabilized membrane strain, if any.
+    pub fn membrane_stabilization(&self) -> Option<f64> {
+        self.membrane.as_ref().and_then(|m| m.stabilization())
     }
 
     pub fn membrane_strain(&self) -> MembraneStrain {
