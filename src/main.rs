@@ -49,7 +49,8 @@ enum Command {
         /// Load step in the case's load unit (q̄ for the clamped plate).
         #[arg(long, default_value_t = 25.0)]
         step: f64,
-        /// Quadrature rule (default: the study's choice).
+        /// Quadrature rule (default: proj1-deg2 with an assumed membrane strain, the basis
+        /// study's cells-deg2 with exact and for the plate with a hole).
         #[arg(long)]
         quadrature: Option<String>,
         /// Knot offset ρ (default: the study's choice).
@@ -76,9 +77,10 @@ enum Command {
         /// Clamped plate: membrane law, svk (the paper's), hencky (logarithmic strain) or biot.
         #[arg(long, default_value = "svk")]
         membrane_law: String,
-        /// Membrane strain: exact, regge1, l2-p1, l2-p0 or regge1-stab (assumed strains against locking).
-        #[arg(long, default_value = "exact")]
-        membrane_strain: String,
+        /// Membrane strain: exact, regge1, l2-p1, l2-p0 or regge1-stab (assumed strains against
+        /// locking; default: the membrane study's choice, regge1-stab).
+        #[arg(long)]
+        membrane_strain: Option<String>,
     },
     /// Write the co-simulation FMU (.fmu) from the release cdylib: FMI 2.0 by default, FMI 3.0
     /// with --fmi 3 (one FMU per call; the library inside exports both APIs).
@@ -453,7 +455,10 @@ fn main() -> ExitCode {
             membrane_law,
             membrane_strain,
         } => {
-            let membrane: rkdms::shell::assumed::MembraneStrain = match membrane_strain.parse() {
+            let membrane: rkdms::shell::assumed::MembraneStrain = match membrane_strain
+                .map(|m| m.parse())
+                .unwrap_or(Ok(Default::default()))
+            {
                 Ok(m) => m,
                 Err(e) => {
                     eprintln!("error: --membrane-strain: {e}");
@@ -653,7 +658,7 @@ fn paper(
 ) -> rkdms::Result<()> {
     let rule: rkdms::quadrature::Rule = match quadrature {
         Some(q) => q.parse()?,
-        None => Default::default(),
+        None => membrane.default_rule(),
     };
     let knots = rkdms::basis::knots::KnotParams {
         offset: offset.unwrap_or(rkdms::basis::knots::KnotParams::default().offset),
@@ -1047,7 +1052,12 @@ fn paper_shell_case(
     let opts = rkdms::cases::table::PaperOptions {
         json,
         step,
-        quadrature: quadrature.map(|q| q.parse()).transpose()?,
+        // The plate with a hole is plane stress: no membrane strain, the basis study's rule.
+        quadrature: match quadrature {
+            Some(q) => Some(q.parse()?),
+            None if case == "plate-hole" => None,
+            None => Some(membrane.default_rule()),
+        },
         offset,
         meshes: meshes.map(split),
         bases: bases.map(split),

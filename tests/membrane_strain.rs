@@ -352,3 +352,40 @@ fn free_patches_have_exactly_the_six_rigid_zero_energy_modes() {
         }
     }
 }
+
+/// The library default membrane strain and its default rule are what the committed membrane
+/// study (`rkdms study membrane --quick --quadrature proj1-deg2 …`, docs/study/membrane/proj1)
+/// chose from its rows, and the study's own rule picks the same variant again from them.
+#[test]
+fn library_default_is_the_membrane_study_choice() {
+    use rkdms::study::membrane::{StudyRow, choice};
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/docs/study/membrane/proj1/membrane.json"
+    ))
+    .unwrap();
+    let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    let default = MembraneStrain::default();
+    assert_eq!(v["choice"].as_str(), Some(default.name()));
+    let command = v["command"].as_str().unwrap();
+    assert!(
+        command.contains(&format!("--quadrature {}", default.default_rule())),
+        "{command}"
+    );
+    let rows: Vec<StudyRow> = v["rows"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| StudyRow {
+            case: r["case"].as_str().unwrap().into(),
+            variant: r["variant"].as_str().unwrap().into(),
+            mesh: r["mesh"].as_str().unwrap().into(),
+            dofs: r["dofs"].as_u64().unwrap() as usize,
+            error: r["error"].as_f64().unwrap_or(f64::NAN),
+            seconds: r["seconds"].as_f64().unwrap_or(f64::NAN),
+            failure: r["failure"].as_str().map(String::from),
+        })
+        .collect();
+    assert!(rows.iter().any(|r| r.variant == "exact"));
+    assert_eq!(choice(&rows).as_deref(), Some(default.name()));
+}

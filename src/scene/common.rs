@@ -272,7 +272,7 @@ impl Default for BasisSpec {
             kind: default_kind(),
             knot_offset: None,
             quadrature: None,
-            membrane_strain: MembraneStrain::Exact,
+            membrane_strain: MembraneStrain::default(),
             membrane_stabilization: None,
         }
     }
@@ -287,7 +287,7 @@ impl BasisSpec {
     pub fn rule(&self) -> Result<Rule> {
         match &self.quadrature {
             Some(q) => q.parse(),
-            None => Ok(Rule::default()),
+            None => Ok(self.membrane_strain.default_rule()),
         }
     }
     pub fn build(&self, mesh: Mesh) -> Result<Built> {

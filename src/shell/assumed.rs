@@ -41,11 +41,12 @@ use serde::{Deserialize, Serialize};
 
 type V3 = Vector3<f64>;
 
-/// Which membrane strain the energy uses (scene key `basis.membrane_strain`).
+/// Which membrane strain the energy uses (scene key `basis.membrane_strain`). The default,
+/// `regge1-stab`, is the choice of the membrane study (docs/study/membrane/proj1/membrane.json,
+/// tied by `tests/membrane_strain.rs`).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub enum MembraneStrain {
     /// The exact Green–Lagrange strain at every quadrature point.
-    #[default]
     #[serde(rename = "exact")]
     Exact,
     #[serde(rename = "regge1")]
@@ -56,6 +57,7 @@ pub enum MembraneStrain {
     L2P0,
     /// `regge1` with the deviation from its element mean scaled down on thin, coarse elements
     /// ([`AssumedMembrane::stabilize`], α = [`STABILIZATION_ALPHA`]).
+    #[default]
     #[serde(rename = "regge1-stab")]
     Regge1Stab,
 }
@@ -86,6 +88,19 @@ impl MembraneStrain {
     /// The Regge edge moments define R (`regge1`, `regge1-stab`).
     fn regge(&self) -> bool {
         matches!(self, MembraneStrain::Regge1 | MembraneStrain::Regge1Stab)
+    }
+    /// The quadrature a body with this strain gets when its scene names none: the basis study's
+    /// cell rule for `exact` (three points under-integrate its membrane energy: the membrane
+    /// patch test fails), the projected curvature `proj1-deg2` for the assumed strains, whose
+    /// moments are exact quadratic forms (docs/study/membrane.md, third session).
+    pub fn default_rule(&self) -> crate::quadrature::Rule {
+        match self {
+            MembraneStrain::Exact => crate::quadrature::Rule::default(),
+            _ => crate::quadrature::Rule::Projected {
+                order: 1,
+                degree: 2,
+            },
+        }
     }
     /// The stabilization α the variant uses unless told otherwise.
     pub fn default_stabilization(&self) -> Option<f64> {
