@@ -61,7 +61,9 @@ PLANS = {
         "smoke": {"q4": [4], "t3": [4], "ours": [("dms", ["--follower", "--quadrature", "cells-deg1"], ["I"])]},
         "quick": {"q4": [8, 16], "t3": [8, 16],
                   "ours": [("dms", ["--follower", "--quadrature", "cells-deg1"], ["I", "II"]),
-                           ("dms-biot", ["--follower", "--quadrature", "cells-deg1", "--membrane-law", "biot"], ["I", "II"])]},
+                           ("dms-biot", ["--follower", "--quadrature", "cells-deg1", "--membrane-law", "biot"], ["I", "II"]),
+                           ("dms-regge1-stab", ["--follower", "--quadrature", "proj1-deg2", "--membrane-strain", "regge1-stab"], ["I", "II"]),
+                           ("dms-biot-regge1-stab", ["--follower", "--quadrature", "proj1-deg2", "--membrane-law", "biot", "--membrane-strain", "regge1-stab"], ["I", "II"])]},
         "full": {"q4": [8, 16, 32], "t3": [8, 16, 32, 64],
                  "ours": [("dms", ["--follower", "--quadrature", "cells-deg1"], ["I", "II", "III", "40"]),
                           ("dms-biot", ["--follower", "--quadrature", "cells-deg1", "--membrane-law", "biot"], ["I", "II", "III"])]},
@@ -91,6 +93,7 @@ OURS_ELEMENT = {
     "dms-biot": "rkdms C1 quadratic DMS triangle (rotation-free KL, Biot membrane law)",
     "dms-regge1": "rkdms C1 quadratic DMS triangle with the assumed Regge membrane strain (St. Venant-Kirchhoff), one point per knot cell",
     "dms-regge1-proj1": "rkdms C1 quadratic DMS triangle with the assumed Regge membrane strain and the linear projection of the curvature (St. Venant-Kirchhoff), 3 points per triangle",
+    "dms-biot-regge1-stab": "rkdms C1 quadratic DMS triangle with the curvature-stabilized Regge membrane strain and the linear projection of the curvature (Biot membrane law), 3 points per triangle",
     "dms-regge1-stab": "rkdms C1 quadratic DMS triangle with the curvature-stabilized Regge membrane strain and the linear projection of the curvature (St. Venant-Kirchhoff), 3 points per triangle",
 }
 KRATOS_LABEL = {"q4": "Kratos thin corotational quad (ShellThinElementCorotational3D4N)",
@@ -136,6 +139,8 @@ def run_kratos(case, element, n, extra):
 
 def run_ours(case, label, args, meshes):
     case = VARIANTS.get(case, (case, []))[0]
+    if "--membrane-strain" not in args:
+        args = args + ["--membrane-strain", "exact"]  # the "dms" rows are the exact strain
     cmd = [BIN, "paper", case, "--json", "--meshes", ",".join(meshes)] + args
     log("  $ RAYON_NUM_THREADS=1 " + " ".join(["target/release/rkdms"] + cmd[1:]))
     t0 = time.perf_counter()
