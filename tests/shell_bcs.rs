@@ -1,5 +1,6 @@
 //! Shell boundary conditions and loads on problems with known answers.
 use rkdms::cases::common::{Body, Geometry};
+use rkdms::cases::rollup;
 use rkdms::constraints::EdgePoints;
 use rkdms::constraints::shell::*;
 use rkdms::geom::Vec2;
@@ -314,26 +315,9 @@ fn rollup_strip_with(
     h: f64,
     membrane: MembraneStrain,
 ) -> (Body, Vec<ConstraintRow>, LargeRotationEdgeMoment, f64, f64) {
-    let l = 4.0;
-    let mesh = rectangle(nx, 1, 0.0, 0.0, l, b, Diagonal::Slash).unwrap();
-    let e = 1.2e4;
-    let body = Body::new(
-        &Config { membrane, ..dms() },
-        mesh,
-        &plane(),
-        Geometry::Qi,
-        ShellMaterial::new(e, 0.0, h).unwrap(),
-    )
-    .unwrap();
-    let d = e * h * h * h / 12.0;
-    let basis = body.basis();
-    let m = basis.mesh();
-    let pts = EdgePoints::for_basis(basis);
-    let rows = edge_clamped_rows(basis, &body.model.x0, &[tag(m, "left")], &pts).unwrap();
-    let mu = 2.0 * std::f64::consts::PI * d / l;
-    let em = LargeRotationEdgeMoment::new(basis, &body.model.x0, &[tag(m, "right")], &|_, _| mu, 4)
-        .unwrap();
-    (body, rows, em, l, mu)
+    let (body, rows, em) = rollup::strip(&Config { membrane, ..dms() }, nx, b, h).unwrap();
+    let mu = 2.0 * std::f64::consts::PI * (rollup::YOUNG * h * h * h / 12.0) / rollup::L;
+    (body, rows, em, rollup::L, mu)
 }
 
 /// Force = −∇ of the load potential and stiffness = ∇ of the force (central differences), at a
@@ -440,34 +424,9 @@ fn try_rollup_error(
     h: f64,
     membrane: MembraneStrain,
 ) -> Result<f64, String> {
-    let (body, rows, em, l, _) = rollup_strip_with(nx, 2.0, h, membrane);
-    let mut sys = ShellStatic::new(&body.model, &rows, vec![0.0; body.model.num_dofs()]).unwrap();
-    sys.edge_moment = Some(em);
-    let stepping = LoadStepping {
-        initial_increment: 0.05,
-        max_increment: 0.05,
-        lambda_end: target,
-        ..Default::default()
-    };
-    let pts = stepping
-        .run(&mut sys, &NewtonParams::default(), |_| {
-            std::ops::ControlFlow::Continue(())
-        })
-        .map_err(|e| format!("{} at λ = {}", e.reason, e.last_converged.lambda))?;
-    let p = pts.last().unwrap();
-    assert!((p.lambda - target).abs() < 1e-9, "λ = {}", p.lambda);
-    let x = sys.positions(&p.u);
-    let r = l / (2.0 * std::f64::consts::PI * target);
-    let mut worst = 0.0f64;
-    for s in [0.5, 1.7, 2.9, l] {
-        for y in [0.3, 1.0, 1.7] {
-            let u = body.displacement(&x, &Vec2::new(s, y)).unwrap();
-            let want = [r * (s / r).sin() - s, 0.0, -r * (1.0 - (s / r).cos())];
-            let err = (0..3).map(|k| (u[k] - want[k]).abs()).fold(0.0, f64::max);
-            worst = worst.max(err / l);
-        }
-    }
-    Ok(worst)
+    rollup::error(&Config { membrane, ..dms() }, nx, h, target)
+        .unwrap()
+        .1
 }
 
 /// The classic roll-up: the end moment μ = 2π D/L bends a clamped strip into a circle of radius

@@ -4,4 +4,5 @@ pub mod common;
 pub mod hemisphere;
 pub mod plate_hole;
 pub mod pullout_cylinder;
+pub mod rollup;
 pub mod table;

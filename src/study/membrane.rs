@@ -5,12 +5,12 @@
 //!
 //! Error of a run: the largest relative error of the case's reference quantities at the final
 //! load (hemisphere radial uA, uB against Sze; pull-out w_A, −u_B, −u_C against Sze; clamped
-//! plate w/h at q̄ = 375 against S4R). A run that stops records its message. The roll-up
-//! (locking against h/L) is measured in `tests/shell_bcs.rs`; the plate with a hole is a
-//! plane-stress problem outside the shell and is not affected.
+//! plate w/h at q̄ = 375 against S4R; roll-up position error / L against the exact half circle,
+//! [`crate::cases::rollup`], one case per h/L). A run that stops records its message. The plate
+//! with a hole is a plane-stress problem outside the shell and is not affected.
 
 use crate::basis::knots::KnotParams;
-use crate::cases::{clamped_plate, hemisphere, pullout_cylinder};
+use crate::cases::{clamped_plate, hemisphere, pullout_cylinder, rollup};
 use crate::error::{Error, Result};
 use crate::plot::{Chart, Scale, Series};
 use crate::quadrature::Rule;
@@ -27,8 +27,11 @@ pub struct MembraneStudyOptions {
     pub hemisphere_meshes: Vec<usize>,
     pub pullout_meshes: Vec<(usize, usize)>,
     pub clamped_meshes: Vec<String>,
-    /// Quadrature of the hemisphere and the pull-out cylinder (the clamped plate keeps the
-    /// library default, as in its committed tables).
+    /// Roll-up: elements along the strip, and the thickness ratios h / L (one case each).
+    pub rollup_meshes: Vec<usize>,
+    pub rollup_thickness: Vec<f64>,
+    /// Quadrature of the hemisphere, the pull-out cylinder and the roll-up (the clamped plate
+    /// takes the variant's library default, [`MembraneStrain::default_rule`]).
     pub rule: Rule,
 }
 
@@ -40,6 +43,8 @@ impl MembraneStudyOptions {
             hemisphere_meshes: vec![8, 16],
             pullout_meshes: vec![(6, 4), (12, 8)],
             clamped_meshes: vec!["I".into(), "II".into()],
+            rollup_meshes: vec![8, 16],
+            rollup_thickness: vec![0.2, 0.05, 0.0125],
             rule: Rule::Cells { degree: 1 },
         }
     }
@@ -49,6 +54,7 @@ impl MembraneStudyOptions {
             hemisphere_meshes: vec![8, 16, 32],
             pullout_meshes: vec![(6, 4), (12, 8), (24, 16)],
             clamped_meshes: vec!["I".into(), "II".into(), "III".into()],
+            rollup_meshes: vec![8, 16, 32],
             ..Self::quick()
         }
     }
@@ -143,7 +149,7 @@ pub fn run(o: &MembraneStudyOptions, log: &mut dyn FnMut(&str)) -> Result<Vec<St
                 clamped_plate::QBAR_FINAL,
                 25.0,
                 &KnotParams::default(),
-                &Rule::default(),
+                &v.default_rule(),
                 Some(std::slice::from_ref(m)),
                 true,
                 MembraneLaw::SaintVenantKirchhoff,
@@ -172,8 +178,35 @@ pub fn run(o: &MembraneStudyOptions, log: &mut dyn FnMut(&str)) -> Result<Vec<St
             });
             log(&format!("{:?}", rows.last().unwrap()));
         }
+        for &hl in &o.rollup_thickness {
+            let case = rollup_case(hl);
+            for &nx in &o.rollup_meshes {
+                let t0 = std::time::Instant::now();
+                let r = rollup::error(&c, nx, hl * rollup::L, 0.5);
+                let seconds = t0.elapsed().as_secs_f64();
+                let mesh = format!("{nx}x1x2");
+                rows.push(match r {
+                    Ok((dofs, res)) => StudyRow {
+                        case: case.clone(),
+                        variant: v.to_string(),
+                        mesh,
+                        dofs,
+                        error: *res.as_ref().unwrap_or(&f64::NAN),
+                        seconds,
+                        failure: res.err(),
+                    },
+                    Err(e) => failed(&case, v, mesh, e),
+                });
+                log(&format!("{:?}", rows.last().unwrap()));
+            }
+        }
     }
     Ok(rows)
+}
+
+/// Case name of the roll-up at thickness ratio `hl`.
+fn rollup_case(hl: f64) -> String {
+    format!("roll-up h/L={hl}")
 }
 
 fn done(
@@ -206,30 +239,36 @@ fn failed(case: &str, v: MembraneStrain, mesh: String, e: Error) -> StudyRow {
     }
 }
 
+/// Error charged to a case on which a variant has a failed run: 100 %.
+pub const FAILURE_ERROR: f64 = 1.0;
+
 /// The variant with the smallest geometric mean, over the cases, of the error on each case's
-/// finest mesh; variants with a failed run are not eligible. None if no variant completed.
+/// finest mesh. A case where any run of the variant failed counts as [`FAILURE_ERROR`]: a
+/// variant that fails somewhere can still win if it is far better everywhere else, and the
+/// failure stays in the table. Variants that failed every case are not eligible; None if no
+/// variant is.
 pub fn choice(rows: &[StudyRow]) -> Option<String> {
     let mut variants: Vec<&str> = rows.iter().map(|r| r.variant.as_str()).collect();
     variants.dedup();
     let mut best: Option<(f64, &str)> = None;
     for v in variants {
         let mine: Vec<&StudyRow> = rows.iter().filter(|r| r.variant == v).collect();
-        if mine
-            .iter()
-            .any(|r| r.failure.is_some() || !r.error.is_finite())
-        {
-            continue;
-        }
+        let bad = |r: &&StudyRow| r.failure.is_some() || !r.error.is_finite();
         let mut cases: Vec<&str> = mine.iter().map(|r| r.case.as_str()).collect();
         cases.dedup();
+        let case_error = |c: &str| -> Option<f64> {
+            let of_case: Vec<&&StudyRow> = mine.iter().filter(|r| r.case == c).collect();
+            if of_case.iter().any(|r| bad(r)) {
+                return None;
+            }
+            of_case.iter().max_by_key(|r| r.dofs).map(|r| r.error)
+        };
+        if cases.iter().all(|c| case_error(c).is_none()) {
+            continue;
+        }
         let logs: Vec<f64> = cases
             .iter()
-            .filter_map(|c| {
-                mine.iter()
-                    .filter(|r| r.case == *c)
-                    .max_by_key(|r| r.dofs)
-                    .map(|r| r.error.max(1e-12).ln())
-            })
+            .map(|c| case_error(c).unwrap_or(FAILURE_ERROR).max(1e-12).ln())
             .collect();
         let g = (logs.iter().sum::<f64>() / logs.len().max(1) as f64).exp();
         if best.is_none_or(|(b, _)| g < b) {
@@ -272,7 +311,7 @@ pub fn write(rows: &[StudyRow], command: &str, dir: &Path) -> Result<()> {
         );
     }
     md += &format!(
-        "\nChoice (smallest geometric mean of the finest-mesh errors, no failed run): **{}**.\n",
+        "\nChoice (smallest geometric mean of the finest-mesh errors, a case with a failed run charged 100 %): **{}**.\n",
         chosen.as_deref().unwrap_or("none")
     );
     std::fs::write(dir.join("membrane.md"), md).map_err(io)?;
@@ -310,7 +349,18 @@ pub fn write(rows: &[StudyRow], command: &str, dir: &Path) -> Result<()> {
                 }
             }
             if !chart.series.is_empty() {
-                chart.write(&dir.join(format!("membrane-{case}-{suffix}")))?;
+                // Case names may hold '/' (h/L) or spaces: not in file names.
+                let stem: String = case
+                    .chars()
+                    .map(|c| {
+                        if c.is_ascii_alphanumeric() || "-.".contains(c) {
+                            c
+                        } else {
+                            '_'
+                        }
+                    })
+                    .collect();
+                chart.write(&dir.join(format!("membrane-{stem}-{suffix}")))?;
             }
         }
     }
@@ -334,7 +384,7 @@ mod tests {
     }
 
     #[test]
-    fn choice_takes_the_finest_meshes_geometric_mean_and_skips_failures() {
+    fn choice_takes_the_finest_meshes_geometric_mean_and_charges_failures() {
         let rows = vec![
             row("a", "exact", 10, 0.5, false),
             row("a", "exact", 40, 0.2, false),
@@ -342,13 +392,24 @@ mod tests {
             row("a", "regge1", 10, 0.9, false),
             row("a", "regge1", 40, 0.05, false),
             row("b", "regge1", 40, 0.02, false),
-            // Best errors, but one run failed: not eligible.
-            row("a", "l2-p0", 40, 0.001, false),
+            // Best on "a", but its run on "b" failed: charged 100 % there, sqrt(0.002) = 0.045.
+            row("a", "l2-p0", 40, 0.002, false),
             row("b", "l2-p0", 40, 0.0, true),
         ];
         // exact: sqrt(0.2 · 0.01) = 0.045; regge1: sqrt(0.05 · 0.02) = 0.032.
         assert_eq!(choice(&rows).as_deref(), Some("regge1"));
         assert_eq!(choice(&rows[..3]).as_deref(), Some("exact"));
-        assert_eq!(choice(&rows[6..]), None);
+        // Far better elsewhere wins despite the failure: sqrt(1e-6 · 1) = 0.001.
+        let mut more = rows.clone();
+        more.push(row("a", "x", 40, 1e-6, false));
+        more.push(row("b", "x", 40, 0.0, true));
+        assert_eq!(choice(&more).as_deref(), Some("x"));
+        // A failure on a coarse mesh charges the whole case.
+        more.push(row("a", "y", 10, 0.0, true));
+        more.push(row("a", "y", 40, 1e-9, false));
+        more.push(row("b", "y", 40, 0.5, false));
+        assert_eq!(choice(&more).as_deref(), Some("x"));
+        // Every case failed: not eligible.
+        assert_eq!(choice(&rows[7..]), None);
     }
 }
