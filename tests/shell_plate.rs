@@ -11,6 +11,7 @@ use rkdms::mesh::generate::{Diagonal, rectangle};
 use rkdms::plate::kirchhoff::{self, BcMethod, Support};
 use rkdms::quadrature::Rule;
 use rkdms::shell::ShellMaterial;
+use rkdms::shell::assumed::MembraneStrain;
 use rkdms::shell::model::ShellModel;
 use rkdms::shell::statics::ShellStatic;
 use rkdms::solver::{LoadStepping, NewtonParams, StaticSystem, newton};
@@ -70,17 +71,32 @@ fn centre_w(s: &Setup, sys: &ShellStatic, u: &[f64]) -> f64 {
     evaluate(&s.dms, &cz, &Vec2::new(0.0, 0.0)).unwrap().0
 }
 
+/// For the exact strain and every assumed membrane strain that keeps the rigid modes only: at
+/// a small load the membrane is decoupled, so the assumed strain must not change the plate.
 #[test]
 fn small_load_limit_equals_the_linear_plate() {
-    let s = setup(6, "cells-deg4");
+    for v in [
+        MembraneStrain::Exact,
+        MembraneStrain::Regge1,
+        MembraneStrain::L2P1,
+        MembraneStrain::Regge1Stab,
+    ] {
+        let Setup { dms, model, rows } = setup(6, "cells-deg4");
+        let model = model.with_membrane_strain(v, &dms).unwrap();
+        assert_eq!(model.membrane_strain(), v);
+        small_load_check(&Setup { dms, model, rows }, v);
+    }
+}
+
+fn small_load_check(s: &Setup, v: MembraneStrain) {
     let qbar = 1e-3;
     let q = qbar / QBAR_PER_Q;
     let f = s.model.dead_load([0.0, 0.0, 1.0]);
     let mut sys = ShellStatic::new(&s.model, &s.rows, f).unwrap();
     let mut u = vec![0.0; sys.dim()];
     let rep = newton(&mut sys, &mut u, q, &NewtonParams::default()).unwrap();
-    assert!(rep.converged, "{rep:?}");
-    let w_shell = centre_w(&s, &sys, &u);
+    assert!(rep.converged, "{v}: {rep:?}");
+    let w_shell = centre_w(s, &sys, &u);
     // The linear plate with the same basis and quadrature, assembled by the plate module.
     let m = s.dms.mesh();
     let tag = |n: &str| m.tag_id(n).unwrap();
@@ -103,7 +119,7 @@ fn small_load_limit_equals_the_linear_plate() {
     let w_plate = evaluate(&s.dms, &c, &Vec2::new(0.0, 0.0)).unwrap().0;
     assert!(
         (w_shell / w_plate - 1.0).abs() < 1e-5,
-        "shell {w_shell:e} vs plate {w_plate:e}"
+        "{v}: shell {w_shell:e} vs plate {w_plate:e}"
     );
     // And both near the Timoshenko slope w/h = 0.020245 q̄: measured 0.92186 of it on this
     // 6×6×2 quarter (−7.81 %, the coarse-mesh stiffness of the basis study; 16×16 full plate:
