@@ -326,7 +326,16 @@ fn main() -> ExitCode {
             json,
             quiet,
             resume,
-        } => run_scene(&scene, out, json, quiet, resume),
+        } => match run_scene(&scene, out, json, quiet, resume) {
+            // A dynamic run that stops early has printed its summary (and written the series up
+            // to there); it still fails, so that scripts and sweeps see it.
+            Ok(Some(stopped)) => {
+                eprintln!("error: the run stopped early: {stopped}");
+                return ExitCode::FAILURE;
+            }
+            Ok(None) => Ok(()),
+            Err(e) => Err(e),
+        },
         Command::Study {
             what: Study::Fidelity { scene, out, quick },
         } => study_fidelity(&scene, &out, quick),
@@ -548,7 +557,7 @@ fn run_scene(
     json: bool,
     quiet: bool,
     resume: Option<PathBuf>,
-) -> rkdms::Result<()> {
+) -> rkdms::Result<Option<String>> {
     let scene = rkdms::scene::load(path)?;
     let stem = path
         .file_stem()
@@ -573,7 +582,16 @@ fn run_scene(
                 .map_err(|e| rkdms::Error::Input(e.to_string()))?
         );
     }
-    Ok(())
+    Ok(summary
+        .get("failure")
+        .and_then(|f| f.as_str())
+        .map(|f| {
+            let t = summary.get("t_end").and_then(|t| t.as_f64()).unwrap_or(0.0);
+            format!(
+                "{f} (last converged t = {t}; the summary above and the series in {} hold the run up to there)",
+                opts.out.display()
+            )
+        }))
 }
 
 fn study_basis(

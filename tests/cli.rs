@@ -206,3 +206,43 @@ fn bad_arguments_are_clear_errors() {
     let out = rkdms().args(["study", "nonsense"]).output().unwrap();
     assert!(!out.status.success());
 }
+
+/// A dynamic run that stops early prints its summary with the failure, keeps the series up to
+/// there, and exits non-zero naming where it stopped (a sweep must not take it for a success).
+#[test]
+fn a_dynamic_run_that_stops_early_fails_with_its_summary() {
+    let root = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    let text = std::fs::read_to_string(root.join("scenes/double_pendulum.json")).unwrap();
+    let mut v: serde_json::Value =
+        serde_json::from_str(&text.replace("\"n\": 4", "\"n\": 2")).unwrap();
+    v["integrator"]["t_end"] = 0.01.into();
+    v["integrator"]["newton"]["max_iterations"] = 1.into();
+    v["output"] = serde_json::json!({"csv": true, "vtk_every": 100000, "plots": false});
+    let dir = std::env::temp_dir().join(format!("rkdms-stop-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let scene = dir.join("stop.json");
+    std::fs::write(&scene, v.to_string()).unwrap();
+    let out = rkdms()
+        .current_dir(root.join("scenes"))
+        .args(["run", "--json", "--out"])
+        .arg(dir.join("out"))
+        .arg(&scene)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "{err}");
+    assert!(
+        err.contains("the run stopped early")
+            && err.contains("energy-conserving step rejected at t = 0"),
+        "{err}"
+    );
+    let s: serde_json::Value = serde_json::from_slice(&out.stdout).expect("the summary on stdout");
+    assert!(
+        s["failure"]
+            .as_str()
+            .unwrap()
+            .contains("no convergence in 1 Newton iterations")
+    );
+    assert!(dir.join("out/series.csv").exists());
+    std::fs::remove_dir_all(&dir).ok();
+}

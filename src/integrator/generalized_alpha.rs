@@ -638,19 +638,23 @@ impl GenAlpha {
             Scheme::GeneralizedAlpha => self.try_step(sys, s, h),
             Scheme::EnergyConserving => self.try_step_energy(sys, s, h),
         };
+        let name = match self.scheme {
+            Scheme::GeneralizedAlpha => "generalized-α",
+            Scheme::EnergyConserving => "energy-conserving",
+        };
         match outcome {
             Ok(Outcome::Converged(st, stats)) => Ok((st, stats)),
             Ok(Outcome::Failed(msg)) => {
                 self.rollback(sys, saved)?;
                 Err(Error::Linalg(format!(
-                    "generalized-α step rejected at t = {} with h = {h}: {msg}",
+                    "{name} step rejected at t = {} with h = {h}: {msg}",
                     s.t
                 )))
             }
             Err(e) => {
                 self.rollback(sys, saved)?;
                 Err(Error::Linalg(format!(
-                    "generalized-α step rejected at t = {} with h = {h}: {e}",
+                    "{name} step rejected at t = {} with h = {h}: {e}",
                     s.t
                 )))
             }
