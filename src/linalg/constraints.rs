@@ -20,7 +20,7 @@
 use super::sparse_matvec;
 use crate::{Error, Result};
 use faer::sparse::{SparseColMat, SparseColMatRef, SymbolicSparseColMat};
-use nalgebra::{DMatrix, DVector, SVD};
+use nalgebra::{DMatrix, DVector};
 use rayon::prelude::*;
 
 /// One constraint row `Σ c · u[dof] = g`, given as `(vec![(dof, c), ...], g)`. Repeated DOFs in
@@ -560,40 +560,36 @@ fn union(parent: &mut [usize], a: usize, b: usize) {
 fn component(rows: &[ConstraintRow], comp_rows: &[usize], dofs: Vec<usize>) -> Result<Component> {
     let m = comp_rows.len();
     let ns = dofs.len();
-    let mm = m.max(ns);
     let local = |d: usize| dofs.binary_search(&d).expect("component DOF");
-    // Row-normalized C_S, padded with zero rows to at least |S| rows so that the SVD returns
-    // the full right singular basis.
-    let (c, g) = normalized_rows(rows, comp_rows, &dofs, mm);
+    let (c, g) = normalized_rows(rows, comp_rows, &dofs, m);
     // Homogeneous rows (symmetry, clamping) need no particular solution, so no U: it is most of
-    // the cost of a tall component, and V and σ do not depend on it (bitwise).
+    // the cost of a tall component, and V and σ do not depend on it.
     let homogeneous = g.iter().all(|&x| x == 0.0);
-    let svd = SVD::try_new(c, !homogeneous, true, f64::EPSILON, 0).ok_or_else(|| {
+    let svd = dense_svd(&c, !homogeneous).ok_or_else(|| {
         Error::Linalg(format!(
             "constraint elimination: SVD did not converge for the component of rows starting at {}",
             comp_rows[0]
         ))
     })?;
-    let vt = svd.v_t.as_ref().expect("V requested");
-    let sigma = &svd.singular_values;
-    let smax = sigma.iter().copied().fold(0.0, f64::max);
+    // σ (non-increasing, min(m, ns) of them; the missing ones are zero), the full V (ns × ns).
+    let (sigma, v) = (&svd.s, &svd.v);
+    let smax = sigma.first().copied().unwrap_or(0.0);
     let tol = RANK_TOL * smax;
+    let rank = sigma.iter().take_while(|&&x| x > tol).count();
     let mut u_s = DVector::<f64>::zeros(ns);
-    let mut null_idx = Vec::new();
-    for i in 0..ns {
-        if sigma[i] > tol {
-            if let Some(u) = svd.u.as_ref() {
-                let coef = u.column(i).dot(&g) / sigma[i];
-                u_s += vt.row(i).transpose() * coef;
+    if let Some(u) = &svd.u {
+        for i in 0..rank {
+            let coef: f64 = (0..m).map(|r| u[(r, i)] * g[r]).sum::<f64>() / sigma[i];
+            for k in 0..ns {
+                u_s[k] += v[(k, i)] * coef;
             }
-        } else {
-            null_idx.push(i);
         }
     }
-    let rank = ns - null_idx.len();
-    let mut null = DMatrix::<f64>::zeros(ns, null_idx.len());
-    for (k, &i) in null_idx.iter().enumerate() {
-        null.set_column(k, &vt.row(i).transpose());
+    let mut null = DMatrix::<f64>::zeros(ns, ns - rank);
+    for (k, i) in (rank..ns).enumerate() {
+        for r in 0..ns {
+            null[(r, k)] = v[(r, i)];
+        }
     }
 
     // Consistency on the original rows.
@@ -616,6 +612,50 @@ fn component(rows: &[ConstraintRow], comp_rows: &[usize], dofs: Vec<usize>) -> R
         null,
         u_s: u_s.iter().copied().collect(),
         inconsistent,
+    })
+}
+
+/// σ, V and (if asked) the thin U of a dense matrix, by faer's SVD (blocked, several times faster
+/// than nalgebra's on the components of a long clamped or symmetric edge).
+struct DenseSvd {
+    /// Singular values, non-increasing, min(rows, cols) of them.
+    s: Vec<f64>,
+    /// cols × cols: right singular vectors as columns, beyond min(rows, cols) a basis of the rest.
+    v: faer::Mat<f64>,
+    u: Option<faer::Mat<f64>>,
+}
+
+fn dense_svd(c: &DMatrix<f64>, want_u: bool) -> Option<DenseSvd> {
+    use faer::dyn_stack::{MemBuffer, MemStack};
+    use faer::linalg::svd::{self, ComputeSvdVectors};
+    let (m, n) = c.shape();
+    let a = faer::MatRef::from_column_major_slice(c.as_slice(), m, n);
+    let k = m.min(n);
+    let mut s = faer::diag::Diag::<f64>::zeros(k);
+    let mut v = faer::Mat::<f64>::zeros(n, n);
+    let mut u = want_u.then(|| faer::Mat::<f64>::zeros(m, k));
+    let cu = if want_u {
+        ComputeSvdVectors::Thin
+    } else {
+        ComputeSvdVectors::No
+    };
+    let par = faer::Par::Seq;
+    let req = svd::svd_scratch::<f64>(m, n, cu, ComputeSvdVectors::Full, par, Default::default());
+    let mut buf = MemBuffer::new(req);
+    svd::svd(
+        a,
+        s.as_mut(),
+        u.as_mut().map(|u| u.as_mut()),
+        Some(v.as_mut()),
+        par,
+        MemStack::new(&mut buf),
+        Default::default(),
+    )
+    .ok()?;
+    Some(DenseSvd {
+        s: (0..k).map(|i| s[i]).collect(),
+        v,
+        u,
     })
 }
 

@@ -849,7 +849,7 @@ pub struct SetupSizes {
     pub support: f64,
     /// Stored entries of the full stiffness pattern (both triangles).
     pub nnz: usize,
-    /// max |u| of the first linear solve (a finite answer, not a result).
+    /// Largest control-point displacement of the first linear solve (a finite answer, not a result).
     pub max_abs_u: f64,
     /// Bytes of the basis table's arrays and of one precomputed reference point.
     pub table_bytes: usize,
@@ -897,7 +897,13 @@ pub fn first_solve(scene: &StaticScene, base: &Path, stages: &mut Stages) -> Res
         points: t.num_points(),
         support: t.mean_support(),
         nnz: body.model.pattern().nnz(),
-        max_abs_u: b.iter().fold(0.0, |m, x| m.max(x.abs())),
+        // Of the control points (the reduced coordinates depend on the null-space basis).
+        max_abs_u: sys
+            .positions(&b)
+            .iter()
+            .zip(&body.model.x0)
+            .flat_map(|(p, q)| (0..3).map(move |k| (p[k] - q[k]).abs()))
+            .fold(0.0, f64::max),
         table_bytes: t.bytes(),
         ref_point_bytes: std::mem::size_of::<RefPoint>(),
         constraint_components: st.num_components,
