@@ -40,6 +40,7 @@ pub mod runner;
 pub mod scene;
 pub mod shell;
 pub mod solver;
+pub mod stages;
 pub mod study;
 
 pub use error::{Error, Result};

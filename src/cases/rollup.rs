@@ -13,11 +13,11 @@ use crate::error::{Error, Result};
 use crate::geom::Vec2;
 use crate::mesh::generate::{Diagonal, rectangle};
 use crate::shell::ShellMaterial;
+use crate::shell::discretisation::Config;
 use crate::shell::geometry::Plane;
 use crate::shell::loads::LargeRotationEdgeMoment;
 use crate::shell::statics::ShellStatic;
 use crate::solver::{LoadStepping, NewtonParams};
-use crate::study::basis::Config;
 
 /// Strip length.
 pub const L: f64 = 4.0;

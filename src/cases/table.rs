@@ -7,7 +7,7 @@ use super::{hemisphere, plate_hole, pullout_cylinder};
 use crate::error::{Error, Result};
 use crate::plot::{Chart, Scale, Series};
 use crate::quadrature::Rule;
-use crate::study::basis::{BasisKind, Config};
+use crate::shell::discretisation::{BasisKind, Config};
 use std::path::{Path, PathBuf};
 
 /// Command-line options of `rkdms paper` used by these cases.

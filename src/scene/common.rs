@@ -10,11 +10,11 @@ use crate::mesh::Mesh;
 use crate::mesh::generate::{self, Diagonal, TriangleSplit};
 use crate::quadrature::Rule;
 use crate::shell::assumed::MembraneStrain;
+use crate::shell::discretisation::{BasisKind, Built, Config};
 use crate::shell::geometry::{self, SurfaceMap};
 use crate::shell::model::ShellModel;
 use crate::shell::{MembraneLaw, ShellMaterial};
-use crate::study::basis::{BasisKind, Built, Config};
-use crate::study::stages::Stages;
+use crate::stages::Stages;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 

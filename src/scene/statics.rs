@@ -14,18 +14,18 @@ use super::common::{
     BasisSpec, Body, ControlPoints, MapSpec, MaterialSpec, MeshSpec, build_body, build_body_staged,
 };
 use crate::basis::{Basis, BasisPoint};
-use crate::cases::common::IndefiniteFallback;
 use crate::constraints::EdgePoints;
 use crate::error::{Error, Result};
 use crate::geom::Vec2;
 use crate::linalg::ConstraintRow;
 use crate::output::{CsvWriter, PointField, Pvd, SurfaceSampler};
 use crate::shell::kinematics::{RefPoint, SurfacePoint};
+use crate::shell::statics::IndefiniteFallback;
 use crate::shell::statics::ShellStatic;
 use crate::solver::{
     ArcLength, LoadStepping, NewtonParams, PathFailureReason, PathPoint, StaticSystem,
 };
-use crate::study::stages::Stages;
+use crate::stages::Stages;
 use serde::{Deserialize, Serialize};
 use std::ops::ControlFlow;
 use std::path::Path;

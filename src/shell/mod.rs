@@ -13,6 +13,7 @@
 //! documented at the top of each file.
 
 pub mod assumed;
+pub mod discretisation;
 pub mod element;
 pub mod geometry;
 pub(crate) mod jet_kernel;

@@ -10,7 +10,7 @@ use super::assumed::{MembraneStrain, NM};
 use super::loads::LargeRotationEdgeMoment;
 use super::model::ShellModel;
 use crate::error::Result;
-use crate::linalg::{Assembler, ConstraintElimination, ConstraintRow, SpdSolver};
+use crate::linalg::{Assembler, ConstraintElimination, ConstraintRow, SpdSolver, solve_lu};
 use crate::solver::StaticSystem;
 use std::time::{Duration, Instant};
 
@@ -209,5 +209,96 @@ impl StaticSystem for ShellStatic<'_> {
         s.solve_in_place(b)?;
         self.times.solve += t0.elapsed();
         Ok(())
+    }
+}
+
+/// A [`ShellStatic`] whose tangent may become indefinite (past a limit or bifurcation point on an
+/// arc-length path): where the Cholesky factorization fails, the reduced tangent is assembled
+/// again and solved by sparse LU with partial pivoting (one LU per solve; only in the indefinite
+/// stretch). Counts the LU fallbacks. With `allow_lu` false the Cholesky error is passed on
+/// (the run then stops at the first indefinite tangent, to be reported as a critical point).
+pub struct IndefiniteFallback<'a> {
+    pub inner: ShellStatic<'a>,
+    asm: Assembler,
+    lu: Option<faer::sparse::SparseColMat<usize, f64>>,
+    pub lu_fallbacks: usize,
+    pub allow_lu: bool,
+    /// λ of every tangent that was not positive definite, in the order met.
+    pub indefinite_lambdas: Vec<f64>,
+}
+
+impl<'a> IndefiniteFallback<'a> {
+    pub fn new(inner: ShellStatic<'a>) -> Self {
+        let asm = Assembler::new(inner.model.pattern().clone());
+        IndefiniteFallback {
+            inner,
+            asm,
+            lu: None,
+            lu_fallbacks: 0,
+            allow_lu: true,
+            indefinite_lambdas: Vec::new(),
+        }
+    }
+}
+
+impl StaticSystem for IndefiniteFallback<'_> {
+    fn dim(&self) -> usize {
+        self.inner.dim()
+    }
+    fn residual(&mut self, u: &[f64], lambda: f64, r: &mut [f64]) -> Result<()> {
+        self.inner.residual(u, lambda, r)
+    }
+    fn load_vector(&mut self, u: &[f64], out: &mut [f64]) -> Result<()> {
+        self.inner.load_vector(u, out)
+    }
+    fn correction(&mut self, u: &[f64], du: &[f64]) -> Result<()> {
+        self.inner.correction(u, du)
+    }
+    fn factor_tangent(&mut self, u: &[f64], lambda: f64) -> Result<()> {
+        match self.inner.factor_tangent(u, lambda) {
+            Ok(()) => {
+                self.lu = None;
+                Ok(())
+            }
+            Err(crate::Error::Linalg(m)) if m.contains("not positive definite") => {
+                self.indefinite_lambdas.push(lambda);
+                if !self.allow_lu {
+                    return Err(crate::Error::Linalg(m));
+                }
+                let t0 = std::time::Instant::now();
+                let x = self.inner.positions(u);
+                let mut f = vec![0.0; self.inner.model.num_dofs()];
+                // The same tangent as the Cholesky one: with the follower-pressure and the
+                // edge-moment load stiffness.
+                let p = lambda * self.inner.follower_pressure;
+                if p != 0.0 {
+                    self.inner
+                        .model
+                        .tangent_with_pressure(&x, p, &mut self.asm, &mut f)?;
+                } else {
+                    self.inner.model.tangent(&x, &mut self.asm, &mut f)?;
+                }
+                if let Some(em) = &self.inner.edge_moment {
+                    let asm = &mut self.asm;
+                    em.add_stiffness(&x, -lambda, &mut |i, j, v| asm.add_entry(i, j, v))?;
+                }
+                self.lu = Some(self.inner.elim.reduce_matrix(self.asm.matrix())?);
+                self.inner.times.assembly += t0.elapsed();
+                self.lu_fallbacks += 1;
+                Ok(())
+            }
+            Err(e) => Err(e),
+        }
+    }
+    fn solve(&mut self, b: &mut [f64]) -> Result<()> {
+        match &self.lu {
+            Some(k) => {
+                let t0 = std::time::Instant::now();
+                solve_lu(k.as_ref(), b)?;
+                self.inner.times.factorization += t0.elapsed();
+                Ok(())
+            }
+            None => self.inner.solve(b),
+        }
     }
 }
