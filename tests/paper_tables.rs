@@ -289,3 +289,40 @@ fn hemisphere_tri_pins_the_committed_table() {
         8,
     );
 }
+
+/// Issue 12's acceptance with the library defaults (regge1-stab, proj1-deg2, DMS ρ = 0.4):
+/// the hemisphere with a hole at 16 × 16 × 2 within 1 % of Sze in both radial displacements
+/// (measured 4.0289 / 8.1567, −0.94 % / −0.26 %; `rkdms paper hemisphere-hole --json`).
+#[test]
+fn hemisphere_hole_with_the_defaults_is_within_one_percent_at_16() {
+    let membrane = rkdms::shell::assumed::MembraneStrain::default();
+    let cfg = Config {
+        basis: BasisKind::Dms,
+        offset: rkdms::basis::knots::KnotParams::default().offset,
+        quadrature: membrane.default_rule(),
+        membrane,
+    };
+    let (rows, run) = hemisphere::run_mesh(
+        &cfg,
+        hemisphere::Variant::Hole,
+        16,
+        25.0 / hemisphere::P_MAX,
+        &mut |_| {},
+    )
+    .unwrap();
+    assert!(run.failure.is_none(), "{:?}", run.failure);
+    let last = rows.last().unwrap();
+    assert!((last.load - hemisphere::P_MAX).abs() < 1e-9);
+    let (ea, eb) = (
+        last.ua / hemisphere::SZE_UA - 1.0,
+        last.ub / hemisphere::SZE_UB - 1.0,
+    );
+    println!(
+        "defaults 16x16x2: uA {:.4} ({:+.2} %), uB {:.4} ({:+.2} %)",
+        last.ua,
+        100.0 * ea,
+        last.ub,
+        100.0 * eb
+    );
+    assert!(ea.abs() < 0.01 && eb.abs() < 0.01, "{ea:+.4} / {eb:+.4}");
+}
