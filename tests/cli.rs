@@ -244,5 +244,72 @@ fn a_dynamic_run_that_stops_early_fails_with_its_summary() {
             .contains("no convergence in 1 Newton iterations")
     );
     assert!(dir.join("out/series.csv").exists());
+    // The last converged state is saved and named, for --resume.
+    assert!(dir.join("out/state.json").exists());
+    assert!(err.contains("--resume"), "{err}");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// `--resume` continues a dynamic run from its saved state bit for bit: 0 → 0.01 s, then
+/// 0.01 → 0.02 s from the state, equals one run 0 → 0.02 s. A file that is not a dynamic state is
+/// a clear error naming it.
+#[test]
+fn a_dynamic_run_resumes_from_its_state_bit_for_bit() {
+    let root = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    let text = std::fs::read_to_string(root.join("scenes/double_pendulum.json")).unwrap();
+    let mut v: serde_json::Value =
+        serde_json::from_str(&text.replace("\"n\": 4", "\"n\": 2")).unwrap();
+    v["output"] = serde_json::json!({"csv": true, "vtk_every": 100000, "plots": false});
+    let dir = std::env::temp_dir().join(format!("rkdms-resume-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let mut run = |t_end: f64, name: &str, resume: Option<std::path::PathBuf>| {
+        v["integrator"]["t_end"] = t_end.into();
+        let scene = dir.join(format!("{name}.json"));
+        std::fs::write(&scene, v.to_string()).unwrap();
+        let mut cmd = rkdms();
+        cmd.current_dir(root.join("scenes"))
+            .args(["run", "--json", "--out"])
+            .arg(dir.join(name))
+            .arg(&scene);
+        if let Some(r) = resume {
+            cmd.arg("--resume").arg(r);
+        }
+        cmd.output().unwrap()
+    };
+    let summary = |o: &std::process::Output| -> serde_json::Value {
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        serde_json::from_slice(&o.stdout).unwrap()
+    };
+    let whole = summary(&run(0.02, "whole", None));
+    let first = summary(&run(0.01, "first", None));
+    let state = dir.join("first/state.json");
+    assert_eq!(first["state_file"].as_str(), Some(state.to_str().unwrap()));
+    let second = summary(&run(0.02, "second", Some(state)));
+    assert_eq!(second["t_start"].as_f64(), Some(0.01));
+    assert_eq!(second["final"], whole["final"]);
+    // The drift keeps its t = 0 reference: the resumed run's drift is the whole run's over
+    // t ≥ 0.01 against E(0), from the whole run's series.
+    let csv = std::fs::read_to_string(dir.join("whole/series.csv")).unwrap();
+    let mut lines = csv.lines();
+    let col = lines
+        .next()
+        .unwrap()
+        .split(',')
+        .position(|c| c == "E_total")
+        .unwrap();
+    let rows: Vec<Vec<f64>> = lines
+        .map(|l| l.split(',').map(|x| x.parse().unwrap()).collect())
+        .collect();
+    let mg_r = whole["energy_reference_mgR"].as_f64().unwrap();
+    let late = rows
+        .iter()
+        .filter(|r| r[0] >= 0.01 - 1e-12)
+        .map(|r| (r[col] - rows[0][col]).abs() / mg_r)
+        .fold(0.0f64, f64::max);
+    assert_eq!(second["max_energy_drift_rel"].as_f64(), Some(late));
+    // Not a dynamic state: the scene file itself.
+    let bad = run(0.02, "bad", Some(dir.join("whole.json")));
+    let err = String::from_utf8_lossy(&bad.stderr);
+    assert!(!bad.status.success() && err.contains("whole.json"), "{err}");
     std::fs::remove_dir_all(&dir).ok();
 }

@@ -1,7 +1,8 @@
 //! `rkdms run` of a dynamic scene: CSV time series, VTK series of the deformed shells, charts
-//! like the seed's Figs. 30–31, and the JSON summary.
+//! like the seed's Figs. 30–31, and the JSON summary. A run that stops early writes
+//! `state.json` (the last converged state), from which `rkdms run --resume` continues.
 
-use super::simulation::{Outputs, Simulation};
+use super::simulation::{Outputs, SimState, Simulation};
 use crate::error::Result;
 use crate::output::{CsvWriter, Pvd, SurfaceSampler, vtk::PointField};
 use crate::plot::{Chart, Scale, Series};
@@ -15,9 +16,55 @@ use std::time::Instant;
 pub fn run(scene: &DynamicScene, opts: &RunOptions) -> Result<serde_json::Value> {
     if let Fidelity::Auto(a) = &scene.fidelity {
         scene.validate()?;
+        if let Some(p) = &opts.resume {
+            return Err(crate::Error::Input(format!(
+                "--resume {}: a scene with \"fidelity\": {{\"auto\": …}} chooses its model from t = 0 \
+                 and cannot resume; resume the scene of the chosen model instead",
+                p.display()
+            )));
+        }
         return super::fidelity::run(scene, a, opts);
     }
     run_fixed(scene, opts)
+}
+
+/// What a dynamic run that stopped writes to `state.json`, and `--resume` reads.
+#[derive(serde::Serialize, serde::Deserialize)]
+pub struct ResumeState {
+    /// `"dynamic"`: a static run's state.json is another format.
+    pub analysis: String,
+    /// E_total at t = 0 (J): the reference of the energy drift, carried across resumes.
+    pub energy_reference: f64,
+    pub state: SimState,
+}
+
+/// Writes `dir/state.json`.
+fn write_state(dir: &std::path::Path, e0: f64, state: SimState) -> Result<std::path::PathBuf> {
+    let path = dir.join("state.json");
+    let saved = ResumeState {
+        analysis: "dynamic".into(),
+        energy_reference: e0,
+        state,
+    };
+    let text =
+        serde_json::to_string(&saved).map_err(|e| crate::Error::Input(format!("state: {e}")))?;
+    std::fs::write(&path, text).map_err(|e| crate::output::io_err(&path, e))?;
+    Ok(path)
+}
+
+/// Reads a state written by [`run_fixed`] (file and reason on error).
+pub fn read_resume_state(path: &std::path::Path) -> Result<ResumeState> {
+    let text = std::fs::read_to_string(path).map_err(|e| crate::output::io_err(path, e))?;
+    let st: ResumeState = serde_json::from_str(&text)
+        .map_err(|e| crate::scene::json_error(&path.display().to_string(), &e))?;
+    if st.analysis != "dynamic" || !st.energy_reference.is_finite() {
+        return Err(crate::Error::Input(format!(
+            "{}: not the state of a dynamic run (analysis = \"{}\")",
+            path.display(),
+            st.analysis
+        )));
+    }
+    Ok(st)
 }
 
 /// CSV header of the time series (SI units); followed by `j<k>_fx, j<k>_fy, j<k>_fz` for every
@@ -142,20 +189,33 @@ pub fn run_fixed(scene: &DynamicScene, opts: &RunOptions) -> Result<serde_json::
         )?;
         Ok(())
     };
+    // Resume: the saved state (its mesh and joints must be the scene's; set_state checks the
+    // sizes), the energy reference of the original start, and the output grid continued.
+    let mut e0 = None;
+    if let Some(p) = &opts.resume {
+        let r = read_resume_state(p)?;
+        sim.set_state(&r.state)
+            .map_err(|e| crate::Error::Input(format!("--resume {}: {e}", p.display())))?;
+        e0 = Some(r.energy_reference);
+    }
+    let t0 = sim.time();
     let o0 = sim.outputs();
-    let e0 = o0.total;
+    let e0 = e0.unwrap_or(o0.total);
     let mg_r = sim.mb.total_mass() * scene.gravity.abs() * radius_of(scene);
     let mut max_drift: f64 = 0.0;
     let mut max_viol = o0.constraint_violation;
-    let mut series = vec![(0.0, o0)];
+    let mut series = vec![(t0, o0)];
     if let Some(c) = &mut csv {
-        c.row(&row(0.0, &o0, &sim))?;
+        c.row(&row(t0, &o0, &sim))?;
     }
     if let Some(p) = &mut pvd {
         write_vtk(&sim, p)?;
     }
     let h = scene.integrator.step;
     let n_out = (scene.integrator.t_end / h).round().max(0.0) as usize;
+    // Output times stay on the grid i·h of the scene's step; a resumed run starts at the first
+    // grid time after its state.
+    let i0 = ((t0 / h) - 1e-9).ceil().max(0.0) as usize;
     let bar = if opts.progress {
         let b = indicatif::ProgressBar::new(n_out as u64);
         b.set_style(
@@ -174,15 +234,26 @@ pub fn run_fixed(scene: &DynamicScene, opts: &RunOptions) -> Result<serde_json::
     let mut newton = 0usize;
     let mut failure = None;
     let mut t_vtk = 0.0;
-    for i in 0..n_out {
+    let mut state_file = None;
+    for i in i0..n_out {
         // Output times i·h exactly (no accumulation of rounding in t).
+        let before = sim.state();
         match sim.advance((i + 1) as f64 * h - sim.time()) {
             Ok(s) => {
                 steps += s.steps;
                 newton += s.newton_iterations;
             }
             Err(e) => {
-                failure = Some(e.to_string());
+                // The last converged state at an output time, for --resume.
+                let path = write_state(&opts.out, e0, before)?;
+                failure = Some(format!(
+                    "{e}; the state at t = {} is in {} (continue with rkdms run --resume {}, \
+                     e.g. with a smaller integrator.step)",
+                    (i as f64) * h,
+                    path.display(),
+                    path.display()
+                ));
+                state_file = Some(path.display().to_string());
                 break;
             }
         }
@@ -208,6 +279,14 @@ pub fn run_fixed(scene: &DynamicScene, opts: &RunOptions) -> Result<serde_json::
         b.finish_and_clear();
     }
     let wall = t_step.elapsed().as_secs_f64() - t_vtk;
+    if failure.is_none() {
+        // The end state too: `--resume` with a later t_end continues the run.
+        state_file = Some(
+            write_state(&opts.out, e0, sim.state())?
+                .display()
+                .to_string(),
+        );
+    }
     let tm = sim.mb.times;
     let stage = |a: std::time::Duration, b: std::time::Duration| (a - b).as_secs_f64();
     if out.plots && series.len() > 1 {
@@ -256,6 +335,8 @@ pub fn run_fixed(scene: &DynamicScene, opts: &RunOptions) -> Result<serde_json::
         "step": h,
         "rho_inf": scene.integrator.rho_inf,
         "failure": failure,
+        "state_file": state_file,
+        "t_start": t0,
         "max_energy_drift_rel": max_drift,
         "energy_reference_mgR": mg_r,
         "total_mass": sim.mb.total_mass(),
