@@ -207,17 +207,23 @@ fn bad_arguments_are_clear_errors() {
     assert!(!out.status.success());
 }
 
-/// A dynamic run that stops early prints its summary with the failure, keeps the series up to
-/// there, and exits non-zero naming where it stopped (a sweep must not take it for a success).
-#[test]
-fn a_dynamic_run_that_stops_early_fails_with_its_summary() {
+/// The repository root and the shipped pendulum at n = 2 with CSV output only.
+fn small_pendulum() -> (std::path::PathBuf, serde_json::Value) {
     let root = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"));
     let text = std::fs::read_to_string(root.join("scenes/double_pendulum.json")).unwrap();
     let mut v: serde_json::Value =
         serde_json::from_str(&text.replace("\"n\": 4", "\"n\": 2")).unwrap();
+    v["output"] = serde_json::json!({"csv": true, "vtk_every": 100000, "plots": false});
+    (root, v)
+}
+
+/// A dynamic run that stops early prints its summary with the failure, keeps the series up to
+/// there, and exits non-zero naming where it stopped (a sweep must not take it for a success).
+#[test]
+fn a_dynamic_run_that_stops_early_fails_with_its_summary() {
+    let (root, mut v) = small_pendulum();
     v["integrator"]["t_end"] = 0.01.into();
     v["integrator"]["newton"]["max_iterations"] = 1.into();
-    v["output"] = serde_json::json!({"csv": true, "vtk_every": 100000, "plots": false});
     let dir = std::env::temp_dir().join(format!("rkdms-stop-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let scene = dir.join("stop.json");
@@ -255,11 +261,7 @@ fn a_dynamic_run_that_stops_early_fails_with_its_summary() {
 /// a clear error naming it.
 #[test]
 fn a_dynamic_run_resumes_from_its_state_bit_for_bit() {
-    let root = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"));
-    let text = std::fs::read_to_string(root.join("scenes/double_pendulum.json")).unwrap();
-    let mut v: serde_json::Value =
-        serde_json::from_str(&text.replace("\"n\": 4", "\"n\": 2")).unwrap();
-    v["output"] = serde_json::json!({"csv": true, "vtk_every": 100000, "plots": false});
+    let (root, mut v) = small_pendulum();
     let dir = std::env::temp_dir().join(format!("rkdms-resume-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let mut run = |t_end: f64, name: &str, resume: Option<std::path::PathBuf>| {

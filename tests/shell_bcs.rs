@@ -316,8 +316,7 @@ fn rollup_strip_with(
     membrane: MembraneStrain,
 ) -> (Body, Vec<ConstraintRow>, LargeRotationEdgeMoment, f64, f64) {
     let (body, rows, em) = rollup::strip(&Config { membrane, ..dms() }, nx, b, h).unwrap();
-    let mu = 2.0 * std::f64::consts::PI * (rollup::YOUNG * h * h * h / 12.0) / rollup::L;
-    (body, rows, em, rollup::L, mu)
+    (body, rows, em, rollup::L, rollup::full_circle_moment(h))
 }
 
 /// Force = −∇ of the load potential and stiffness = ∇ of the force (central differences), at a

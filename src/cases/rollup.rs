@@ -26,6 +26,12 @@ pub const WIDTH: f64 = 2.0;
 /// Young's modulus (ν = 0).
 pub const YOUNG: f64 = 1.2e4;
 
+/// The end moment per unit width that rolls the strip of thickness `h` into one full circle
+/// (λ = 1): 2π D / L with D = E h³ / 12.
+pub fn full_circle_moment(h: f64) -> f64 {
+    2.0 * std::f64::consts::PI * (YOUNG * h * h * h / 12.0) / L
+}
+
 /// The strip, its clamp rows and the end moment.
 pub fn strip(
     cfg: &Config,
@@ -49,7 +55,6 @@ pub fn strip(
         Geometry::Qi,
         ShellMaterial::new(YOUNG, 0.0, h)?,
     )?;
-    let d = YOUNG * h * h * h / 12.0;
     let basis = body.basis();
     let m = basis.mesh();
     let tag = |s: &str| {
@@ -58,7 +63,7 @@ pub fn strip(
     };
     let pts = EdgePoints::for_basis(basis);
     let rows = edge_clamped_rows(basis, &body.model.x0, &[tag("left")?], &pts)?;
-    let mu = 2.0 * std::f64::consts::PI * d / L;
+    let mu = full_circle_moment(h);
     let em = LargeRotationEdgeMoment::new(basis, &body.model.x0, &[tag("right")?], &|_, _| mu, 4)?;
     Ok((body, rows, em))
 }

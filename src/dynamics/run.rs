@@ -237,15 +237,14 @@ pub fn run_fixed(scene: &DynamicScene, opts: &RunOptions) -> Result<serde_json::
     let mut state_file = None;
     for i in i0..n_out {
         // Output times i·h exactly (no accumulation of rounding in t).
-        let before = sim.state();
         match sim.advance((i + 1) as f64 * h - sim.time()) {
             Ok(s) => {
                 steps += s.steps;
                 newton += s.newton_iterations;
             }
             Err(e) => {
-                // The last converged state at an output time, for --resume.
-                let path = write_state(&opts.out, e0, before)?;
+                // advance restored the state before the call: the last output time reached.
+                let path = write_state(&opts.out, e0, sim.state())?;
                 failure = Some(format!(
                     "{e}; the state at t = {} is in {} (continue with rkdms run --resume {}, \
                      e.g. with a smaller integrator.step)",

@@ -595,8 +595,11 @@ impl AssumedMembrane {
             let mut kappa = 0.0;
             for q in table.points_of(t) {
                 let r = &refs[q];
-                let m = r.metric();
-                let shape = m.try_inverse().unwrap_or(m) * r.curvature();
+                let shape = r.metric().try_inverse().ok_or_else(|| {
+                    Error::Input(format!(
+                        "membrane stabilization: singular reference metric in triangle {t}"
+                    ))
+                })? * r.curvature();
                 let (hm, k) = (0.5 * shape.trace(), shape.determinant());
                 kappa += table.qp_w[q] * r.da() * (hm.abs() + (hm * hm - k).max(0.0).sqrt());
             }
